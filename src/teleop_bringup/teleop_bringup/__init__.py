@@ -1,0 +1,3 @@
+"""Bring-up: the teleop CLI, offline closed-loop runner and scenarios, launch-free graph harness,
+parameter files, bag record/replay.
+"""

@@ -1,0 +1,79 @@
+"""Measures of a run (DESIGN §6), computed from a `Recording`.
+
+Pairing across the delay uses the stamps, not a configured constant: the slave sample at t
+applied the command the master issued at echo(t) (its `echo_stamp`), so
+
+- position tracking error  e_q(t) = q_s(t) − q_m(echo(t))   (DESIGN: q_s(t) − q_m(t − D_c));
+- force transparency error e_f(t) = f_m(echo(t)) + f_s(t)    (DESIGN: f_m(t) + f_s(t + D_c)),
+  over contact (true environment force > 0), with the *true* forces: f_m the force the master
+  exerts on the hand, f_s the force the slave exerts on the environment — what the operator
+  feels now against what the slave feels when the command gets there.
+Samples where the slave applies no command (start-up, safe state) carry no echo and are left out.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+from teleop_bringup.experiment.runner import Recording
+
+TRAVEL_MARGIN_M = 1e-3
+
+
+def _rms(x: np.ndarray) -> float:
+    return float(np.sqrt(np.mean(np.square(x)))) if x.size else math.nan
+
+
+def paired_master(rec: Recording, name: str) -> tuple[np.ndarray, np.ndarray]:
+    """Master signal `name` at each slave sample's echo time, and the mask of valid samples."""
+    t, echo = rec["t"], rec["echo"]
+    valid = np.isfinite(echo) & (echo >= t[0]) & (echo <= t[-1])
+    out = np.full(t.shape, math.nan)
+    out[valid] = np.interp(echo[valid], t, rec[name])
+    return out, valid
+
+
+def compute_metrics(rec: Recording) -> dict[str, Any]:
+    """The metrics `teleop experiment --json` prints."""
+    setup = rec.setup
+    t = rec["t"]
+    q_m_at_echo, valid = paired_master(rec, "q_m")
+    f_op_at_echo, _ = paired_master(rec, "f_operator")
+    e_q = rec["q_s"] - q_m_at_echo
+    free = (
+        valid
+        & (t >= setup.motion_start_s)
+        & (t < setup.free_motion_end_s)
+        & (rec["f_environment"] <= 0.0)
+    )
+    contact = valid & (rec["f_environment"] > 0.0)
+    e_f = f_op_at_echo + rec["f_environment"]
+    finite = all(bool(np.all(np.isfinite(rec[n]))) for n in ("q_m", "q_s", "u_m", "u_s"))
+    params = setup.slave_device.motor.params
+    q_lo, q_hi = params.position_min_m + TRAVEL_MARGIN_M, params.position_max_m - TRAVEL_MARGIN_M
+    inside = bool(
+        finite
+        and np.all((rec["q_s"] > q_lo) & (rec["q_s"] < q_hi))
+        and np.all((rec["q_m"] > q_lo) & (rec["q_m"] < q_hi))
+    )
+    bound = 4.0 * setup.reference_amplitude_m + 5e-3
+    bounded = bool(valid.any() and np.nanmax(np.abs(e_q[valid])) <= bound)
+    sim_seconds = float(setup.duration_s)
+    wall = rec.wall_seconds
+    return {
+        "scenario": setup.scenario,
+        "position_rmse_m": _rms(e_q[valid]),
+        "position_rmse_free_m": _rms(e_q[free]),
+        "reference_amplitude_m": setup.reference_amplitude_m,
+        "force_transparency_rmse_n": _rms(e_f[contact]),
+        "peak_contact_force_n": float(np.max(rec["f_environment"], initial=0.0)),
+        "max_abs_command_n": float(max(np.max(np.abs(rec["u_m"])), np.max(np.abs(rec["u_s"])))),
+        "stable": bool(finite and inside and bounded),
+        "samples_free": int(free.sum()),
+        "samples_contact": int(contact.sum()),
+        "sim_seconds": sim_seconds,
+        "wall_seconds": wall,
+        "realtime_factor": sim_seconds / wall if wall > 0 else math.inf,
+    }

@@ -1,0 +1,235 @@
+"""The thesis' experiments as runnable scenarios (thesis ch. 6, DESIGN §5).
+
+Every scenario is a set of default settings over one table of keys (`SETTINGS`), and a builder
+that composes the simulated devices, the site controllers and the delay lines from them.
+Timelines are in seconds of simulated time. The operator's reference is at rest until
+`motion_start` (the link is up by then: one round trip), then q_ref = A (1 − cos 2πf(t − t₀)),
+so no scenario starts with a jump.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, fields, replace
+from typing import Any
+
+import numpy as np
+from teleop_bringup.experiment.runner import Setup
+from teleop_bringup.experiment.settings import (
+    Setting,
+    SettingTable,
+    Value,
+    network_settings,
+    network_spec,
+)
+from teleop_channel.delay_line import DelayLine
+from teleop_channel.delay_models import build_delay_model
+from teleop_core.control.bilateral import BilateralGains, MotionGains
+from teleop_core.device import LM2070
+from teleop_core.errors import ConfigError
+from teleop_core.samples import JointSample
+from teleop_core.site import ObserverConfig
+from teleop_master.controller import (
+    ControlMode,
+    ForceFeedback,
+    MasterConfig,
+    MasterController,
+    RenderPoint,
+)
+from teleop_sim.environments import (
+    MATERIALS,
+    Environment,
+    FreeSpace,
+    ScheduledEnvironment,
+    material,
+)
+from teleop_sim.operators import Delayed, ImpedanceOperator, Sinusoid
+from teleop_sim.plant import LinearMotor
+from teleop_sim.site import SimulatedDevice
+from teleop_slave.controller import SlaveConfig, SlaveController
+
+SIM_RATE_HZ = 5000.0
+"""Integration rate of the simulated devices (the thesis rig's 5 kHz)."""
+
+
+def _gain_settings(prefix: str, gains: object, unit_doc: str) -> list[Setting]:
+    return [
+        Setting(f"{prefix}.{f.name}", float(getattr(gains, f.name)), f"{unit_doc} {f.name}", 0.0)
+        for f in fields(gains)  # type: ignore[arg-type]
+    ]
+
+
+SETTINGS = SettingTable(
+    [
+        Setting("duration", 8.0, "simulated time (s)", 0.01, 600.0),
+        Setting("seed", 1, "seed of every random generator of the run", 0, 2**31 - 1),
+        Setting("control_rate_hz", 5000.0, "controller rate (Hz); the devices run at 5 kHz",
+                100.0, SIM_RATE_HZ),
+        Setting("mode", "bilateral", "master law", choices=tuple(ControlMode)),
+        Setting("predictor", True, "observer-predictor (4.19-4.26) on the delayed slave"),
+        Setting("force_feedback", "delayed", "slave force reflected to the operator",
+                choices=tuple(ForceFeedback)),
+        Setting("render_point", "predicted", "where the local model is evaluated",
+                choices=tuple(RenderPoint)),
+        Setting("material", "hard_sponge", "environment material after contact_start",
+                choices=tuple(MATERIALS)),
+        Setting("hard_material", "", "material replacing `material` at hard_start ('' none)",
+                choices=("", *MATERIALS)),
+        Setting("contact_position", 0.015, "environment surface position q_e (m)", -0.04, 0.04),
+        Setting("contact_start", 3.0, "time the environment appears (s)", 0.0, 600.0),
+        Setting("hard_start", 6.0, "time hard_material replaces material (s)", 0.0, 600.0),
+        Setting("motion_start", 1.0, "time the operator starts to move (s)", 0.0, 600.0),
+        Setting("amplitude", 0.01, "operator reference amplitude A (m): q_ref = A(1-cos)",
+                0.0, 0.02),
+        Setting("frequency", 0.5, "operator reference frequency (Hz)", 0.01, 10.0),
+        Setting("operator.stiffness", 400.0, "hand stiffness K_h (N/m)", 0.0, 1e5),
+        Setting("operator.damping", 20.0, "hand damping B_h (N s/m)", 0.0, 1e4),
+        Setting("dob_cutoff", 1000.0, "DOB bandwidth g (rad/s)", 1.0, 1e4),
+        Setting("rfob_cutoff", 500.0, "RFOB bandwidth g_r (rad/s)", 1.0, 1e4),
+        Setting("predictor_cutoff", 20.0, "network-disturbance filter g_nw (rad/s)", 0.1, 1e4),
+        Setting("stale_timeout", 0.05, "link watchdog on both sites (s)", 0.001, 10.0),
+        *_gain_settings("bilateral", BilateralGains(), "bilateral gain"),
+        *_gain_settings("motion", MotionGains(), "motion gain"),
+        *network_settings(),
+    ]
+)
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A named experiment: defaults over `SETTINGS` and the facts its metrics need."""
+
+    name: str
+    summary: str
+    defaults: Mapping[str, Value]
+
+    def resolve(self, assignments: list[str]) -> dict[str, Value]:
+        """Scenario defaults overlaid with `key=value` assignments (ConfigError on bad input)."""
+        return SETTINGS.resolve(assignments, self.defaults)
+
+    def build(self, values: Mapping[str, Value]) -> Setup:
+        """Compose the run from resolved settings."""
+        return build_teleoperation(self.name, values)
+
+
+SCENARIOS: dict[str, Scenario] = {
+    s.name: s
+    for s in (
+        Scenario(
+            "thesis-6.2.1",
+            "bilateral control without delay (4.17/4.18): free motion, then contact from 3 s",
+            {"duration": 8.0, "delay": 0.0, "mode": "bilateral", "predictor": False,
+             "force_feedback": "delayed", "material": "stiff_rubber", "contact_start": 3.0},
+        ),
+        Scenario(
+            "thesis-6.2.2",
+            "motion control with 300 ms each way (4.19-4.27): free until 3 s, soft "
+            "environment, hard environment after 6 s",
+            {"duration": 9.0, "delay": 0.3, "mode": "motion", "predictor": True,
+             "force_feedback": "none", "material": "soft_sponge", "hard_material": "stiff_rubber",
+             "contact_start": 3.0, "hard_start": 6.0, "motion_start": 1.5,
+             "frequency": 2.0 / 3.0},
+        ),
+    )
+}
+
+
+def scenario(name: str) -> Scenario:
+    """Scenario by name; ConfigError listing the known ones."""
+    try:
+        return SCENARIOS[name]
+    except KeyError:
+        raise ConfigError(f"unknown scenario {name!r}; known: {', '.join(SCENARIOS)}") from None
+
+
+def _gains(
+    cls: type[BilateralGains] | type[MotionGains], prefix: str, values: Mapping[str, Value]
+) -> Any:
+    return cls(**{f.name: float(values[f"{prefix}.{f.name}"]) for f in fields(cls)})
+
+
+def _environment(values: Mapping[str, Value]) -> Environment:
+    q_e = float(values["contact_position"])
+    segments: list[tuple[float, Environment]] = [
+        (0.0, FreeSpace()),
+        (float(values["contact_start"]), material(str(values["material"]), q_e)),
+    ]
+    if values["hard_material"]:
+        if float(values["hard_start"]) <= float(values["contact_start"]):
+            raise ConfigError("hard_start must come after contact_start")
+        segments.append((float(values["hard_start"]), material(str(values["hard_material"]), q_e)))
+    return ScheduledEnvironment(segments)
+
+
+def build_teleoperation(name: str, values: Mapping[str, Value]) -> Setup:
+    """Master with a hand tracking q_ref, slave against a scheduled environment, two delay lines."""
+    rate = float(values["control_rate_hz"])
+    ratio = SIM_RATE_HZ / rate
+    if abs(ratio - round(ratio)) > 1e-9:
+        raise ConfigError(f"control_rate_hz={rate:g}: must divide {SIM_RATE_HZ:g} Hz")
+    dt = 1.0 / rate
+    seed = int(values["seed"])
+    rngs = [np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(4)]
+    amplitude = float(values["amplitude"])
+    motion_start = float(values["motion_start"])
+    reference = Delayed(
+        Sinusoid(amplitude, float(values["frequency"]), offset=amplitude, phase=-0.5 * math.pi),
+        motion_start,
+    )
+    hand = ImpedanceOperator(reference, stiffness=float(values["operator.stiffness"]),
+                             damping=float(values["operator.damping"]))
+    master_device = SimulatedDevice(LinearMotor(LM2070, rate_hz=SIM_RATE_HZ, rng=rngs[0]), hand)
+    slave_device = SimulatedDevice(
+        LinearMotor(LM2070, rate_hz=SIM_RATE_HZ, rng=rngs[1]), _environment(values)
+    )
+    observers = ObserverConfig(
+        dob_cutoff_rad_s=float(values["dob_cutoff"]),
+        rfob_cutoff_rad_s=float(values["rfob_cutoff"]),
+    )
+    motion: MotionGains = _gains(MotionGains, "motion", values)
+    predictor = bool(values["predictor"])
+    if not predictor:
+        # The convergence terms belong to the observer-predictor structure (4.25/4.26).
+        motion = replace(motion, convergence_position=0.0, convergence_velocity=0.0)
+    master = MasterController(
+        MasterConfig(
+            dt=dt,
+            observers=observers,
+            mode=ControlMode(str(values["mode"])),
+            predictor=predictor,
+            force_feedback=ForceFeedback(str(values["force_feedback"])),
+            render_point=RenderPoint(str(values["render_point"])),
+            bilateral=_gains(BilateralGains, "bilateral", values),
+            motion=motion,
+            predictor_cutoff_rad_s=float(values["predictor_cutoff"]),
+            stale_timeout_s=float(values["stale_timeout"]),
+        )
+    )
+    slave = SlaveController(
+        SlaveConfig(dt=dt, observers=observers, convergence=motion,
+                    stale_timeout_s=float(values["stale_timeout"]))
+    )
+    forward: DelayLine[JointSample] = DelayLine(
+        build_delay_model(network_spec(values, "forward")), rngs[2]
+    )
+    backward: DelayLine[JointSample] = DelayLine(
+        build_delay_model(network_spec(values, "backward")), rngs[3]
+    )
+    contact = float(values["contact_start"])
+    return Setup(
+        scenario=name,
+        duration_s=float(values["duration"]),
+        dt=dt,
+        master_device=master_device,
+        slave_device=slave_device,
+        master=master,
+        slave=slave,
+        forward=forward,
+        backward=backward,
+        reference_amplitude_m=amplitude,
+        motion_start_s=motion_start,
+        free_motion_end_s=contact,
+        settings=dict(values),
+    )
+

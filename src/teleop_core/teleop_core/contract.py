@@ -1,0 +1,120 @@
+"""The ROS side of the topic contract: QoS per topic and message <-> dataclass conversion.
+
+Only the node adapters import this module (it needs rclpy and the message packages); the
+algorithms exchange `teleop_core.samples` dataclasses. QoS choices (DESIGN §2):
+
+- control streams (device state/command, controller state, slave command and their delayed
+  copies): BEST_EFFORT, KEEP_LAST 10, VOLATILE. A late control sample is worthless, so
+  nothing is retransmitted; order and freshness are checked from the stamps by the receiver.
+- environment estimate: RELIABLE, KEEP_LAST 1, TRANSIENT_LOCAL, so that a master that joins
+  late still gets the latest model.
+- statistics and ground truth: RELIABLE, KEEP_LAST 10.
+- `/clock`: RELIABLE, KEEP_LAST 1 (matches both reliable and best-effort subscribers).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from builtin_interfaces.msg import Time
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+
+from teleop_core.samples import EnvironmentEstimate, JointSample
+
+CONTROL_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=10,
+    reliability=ReliabilityPolicy.BEST_EFFORT,
+    durability=DurabilityPolicy.VOLATILE,
+)
+ENVIRONMENT_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=1,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
+)
+EVENT_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=10,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
+)
+CLOCK_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=1,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
+)
+
+ECHO_NAME = "echo_stamp"
+"""Second `JointState.name` entry of a sample that answers a remote one (see `JointSample`)."""
+
+
+def to_time(seconds: float) -> Time:
+    """Seconds (float) to builtin_interfaces/Time."""
+    ns = round(seconds * 1e9)
+    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+
+def from_time(stamp: Time) -> float:
+    """builtin_interfaces/Time to seconds (float)."""
+    return float(stamp.sec) + float(stamp.nanosec) * 1e-9
+
+
+def to_joint_state(sample: JointSample, joint: str) -> JointState:
+    """JointSample -> one-joint JointState; a finite `echo_stamp` becomes a second entry."""
+    msg = JointState()
+    msg.header.stamp = to_time(sample.stamp)
+    msg.header.frame_id = joint
+    if math.isfinite(sample.echo_stamp):
+        msg.name = [joint, ECHO_NAME]
+        msg.position = [sample.position, sample.echo_stamp]
+        msg.velocity = [sample.velocity, 0.0]
+        msg.effort = [sample.effort, 0.0]
+    else:
+        msg.name = [joint]
+        msg.position = [sample.position]
+        msg.velocity = [sample.velocity]
+        msg.effort = [sample.effort]
+    return msg
+
+
+def from_joint_state(msg: JointState) -> JointSample:
+    """JointState -> JointSample (first joint); missing fields become NaN (fail `is_finite`)."""
+
+    def first(values: object) -> float:
+        arr = np.asarray(values, dtype=float)
+        return float(arr[0]) if arr.size else math.nan
+
+    echo = math.nan
+    names = list(msg.name)
+    if ECHO_NAME in names:
+        i = names.index(ECHO_NAME)
+        if len(msg.position) > i:
+            echo = float(msg.position[i])
+    return JointSample(
+        stamp=from_time(msg.header.stamp),
+        position=first(msg.position),
+        velocity=first(msg.velocity),
+        effort=first(msg.effort),
+        echo_stamp=echo,
+    )
+
+
+def to_environment_msg(estimate: EnvironmentEstimate) -> JointState:
+    """EnvironmentEstimate -> JointState as a stamped named vector (layout in `samples`)."""
+    msg = JointState()
+    msg.header.stamp = to_time(estimate.stamp)
+    msg.header.frame_id = "environment"
+    msg.name = estimate.names()
+    msg.position = estimate.values()
+    return msg
+
+
+def from_environment_msg(msg: JointState) -> EnvironmentEstimate:
+    """JointState -> EnvironmentEstimate; raises ValueError on a malformed vector."""
+    return EnvironmentEstimate.from_named(
+        from_time(msg.header.stamp), list(msg.name), [float(v) for v in msg.position]
+    )

@@ -1,0 +1,128 @@
+"""Disturbance observer (4.5) and reaction-force observer (4.7), discrete time.
+
+Both are implemented in the pseudo-derivative form that never differentiates the velocity:
+with the plant A_n q̈ = F − τ_dis (4.3, F = K_n i_ref),
+
+    τ̂_dis = g/(s+g) · (F − A_n s q̇) = LPF_g(F + g A_n q̇) − g A_n q̇,
+
+and the low-pass g/(s+g) of the observers is discretised by backward Euler,
+y ← y + α(u − y) with α = g·dt/(1 + g·dt). With that choice the pseudo-derivative is exactly
+the low-pass of the backward-difference acceleration, τ̂_k = LPF(F_{k−1} − A_n (q̇_k − q̇_{k−1})/dt),
+so a nominal plant gives τ̂ = 0 at any g·dt (the zero-order-hold-exact α = 1 − e^{−g·dt}
+would leave an error of order g·dt, which is 1 for g = 1000 rad/s at 1 kHz). The RFOB is the
+same filter with the known (nominal) friction removed from the input, so that f̂ estimates
+only the external force, in DESIGN's sign: the force the device exerts on its surroundings.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from teleop_core.errors import ConfigError
+
+
+def _positive(name: str, value: float) -> float:
+    if not (math.isfinite(value) and value > 0.0):
+        raise ConfigError(f"{name} must be a finite positive number, got {value!r}")
+    return float(value)
+
+
+class FirstOrderLowPass:
+    """y' = g (u − y): exact for an input held over each period, or backward Euler."""
+
+    __slots__ = ("_alpha", "_dt", "cutoff_rad_s", "y")
+
+    def __init__(
+        self, cutoff_rad_s: float, dt: float, initial: float = 0.0, *, backward_euler: bool = False
+    ) -> None:
+        self.cutoff_rad_s = _positive("cutoff_rad_s", cutoff_rad_s)
+        self._dt = _positive("dt", dt)
+        g_dt = self.cutoff_rad_s * self._dt
+        self._alpha = g_dt / (1.0 + g_dt) if backward_euler else 1.0 - math.exp(-g_dt)
+        self.y = initial
+
+    def update(self, u: float) -> float:
+        """Advance one period with input u; return the new output."""
+        self.y += self._alpha * (u - self.y)
+        return self.y
+
+    def update_dt(self, u: float, dt: float) -> float:
+        """Advance by a period dt other than the nominal one (variable-rate input)."""
+        if dt > 0.0:
+            self.y += (1.0 - math.exp(-self.cutoff_rad_s * dt)) * (u - self.y)
+        return self.y
+
+
+@dataclass(frozen=True)
+class FrictionModel:
+    """Nominal Coulomb + viscous friction B q̇ of (4.4), smoothed near zero velocity."""
+
+    coulomb_n: float = 0.0
+    viscous_n_s_per_m: float = 0.0
+    smoothing_velocity_m_s: float = 1e-3
+
+    def force(self, velocity: float) -> float:
+        """Friction force (N) opposing the motion at the given velocity (m/s)."""
+        return (
+            self.coulomb_n * math.tanh(velocity / self.smoothing_velocity_m_s)
+            + self.viscous_n_s_per_m * velocity
+        )
+
+
+class DisturbanceObserver:
+    """DOB (4.5): τ̂_dis from the applied force command and the measured velocity."""
+
+    __slots__ = ("_filter", "_gain", "mass_kg")
+
+    def __init__(self, mass_kg: float, cutoff_rad_s: float, dt: float) -> None:
+        self.mass_kg = _positive("mass_kg", mass_kg)
+        self._filter = FirstOrderLowPass(cutoff_rad_s, dt, backward_euler=True)
+        self._gain = cutoff_rad_s * mass_kg
+
+    @property
+    def cutoff_rad_s(self) -> float:
+        """Observer bandwidth g (rad/s)."""
+        return self._filter.cutoff_rad_s
+
+    def update(self, applied_force_n: float, velocity_m_s: float) -> float:
+        """One period: applied force F = K_n i (N), velocity q̇ (m/s) → τ̂_dis (N)."""
+        g_v = self._gain * velocity_m_s
+        return self._filter.update(applied_force_n + g_v) - g_v
+
+    def reset(self, velocity_m_s: float = 0.0) -> None:
+        """Restart with zero disturbance estimate at the given velocity."""
+        self._filter.y = self._gain * velocity_m_s
+
+
+class ReactionForceObserver:
+    """RFOB (4.7): f̂ = g_r/(s+g_r) · (F − A_n q̈ − B(q̇)) in pseudo-derivative form (N)."""
+
+    __slots__ = ("_filter", "_gain", "friction", "mass_kg")
+
+    def __init__(
+        self,
+        mass_kg: float,
+        cutoff_rad_s: float,
+        dt: float,
+        friction: FrictionModel | None = None,
+    ) -> None:
+        self.mass_kg = _positive("mass_kg", mass_kg)
+        self._filter = FirstOrderLowPass(cutoff_rad_s, dt, backward_euler=True)
+        self._gain = cutoff_rad_s * mass_kg
+        self.friction = friction or FrictionModel()
+
+    @property
+    def cutoff_rad_s(self) -> float:
+        """Observer bandwidth g_r (rad/s)."""
+        return self._filter.cutoff_rad_s
+
+    def update(self, applied_force_n: float, velocity_m_s: float) -> float:
+        """One period → external force estimate f̂ (N), positive when pressing outward."""
+        g_v = self._gain * velocity_m_s
+        u = applied_force_n + g_v - self.friction.force(velocity_m_s)
+        return self._filter.update(u) - g_v
+
+    def reset(self, velocity_m_s: float = 0.0) -> None:
+        """Restart with zero force estimate at the given velocity."""
+        self._filter.y = self._gain * velocity_m_s

@@ -1,0 +1,21 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>teleop_hardware</name>
+  <version>0.1.0</version>
+  <description>CiA 402 drives over CANopen (cyclic synchronous torque) as a lifecycle device node, and an emulated drive.</description>
+  <maintainer email="teleop@example.org">teleop developers</maintainer>
+  <license>Apache-2.0</license>
+
+  <exec_depend>teleop_core</exec_depend>
+  <exec_depend>teleop_sim</exec_depend>
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>sensor_msgs</exec_depend>
+  <exec_depend>lifecycle_msgs</exec_depend>
+
+  <test_depend>python3-pytest</test_depend>
+
+  <export>
+    <build_type>ament_python</build_type>
+  </export>
+</package>

@@ -1,0 +1,19 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>teleop_master</name>
+  <version>0.1.0</version>
+  <description>Master site: DOB acceleration control, RFOB, observer-predictor, bilateral law, local rendering of the estimated environment.</description>
+  <maintainer email="teleop@example.org">teleop developers</maintainer>
+  <license>Apache-2.0</license>
+
+  <exec_depend>teleop_core</exec_depend>
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>sensor_msgs</exec_depend>
+
+  <test_depend>python3-pytest</test_depend>
+
+  <export>
+    <build_type>ament_python</build_type>
+  </export>
+</package>

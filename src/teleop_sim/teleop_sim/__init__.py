@@ -1,0 +1,63 @@
+"""ROS-free device simulator: the LM2070-like motor, environments, operator models, a site.
+
+`plant.LinearMotor` is the true axis (friction, saturation, end stops, 0.5 µm encoder, 5 kHz);
+`environments` the ground-truth materials the slave touches; `operators` the references, force
+profiles and hand models acting on the master; `site.SimulatedDevice` couples a motor to its
+load. The ROS device node (`teleop_sim.node`) wraps these; it is not imported here.
+Equations and parameter values: docs/simulator.md.
+"""
+
+from teleop_sim.environments import (
+    MATERIALS,
+    Environment,
+    FreeSpace,
+    HuntCrossley,
+    KelvinVoigt,
+    MaterialPreset,
+    ScheduledEnvironment,
+    material,
+)
+from teleop_sim.operators import (
+    Delayed,
+    ForceOperator,
+    ForceProfile,
+    Hold,
+    ImpedanceOperator,
+    Load,
+    PiecewiseLinear,
+    RandomReference,
+    Reference,
+    RepeatedSteps,
+    Sinusoid,
+    StepForce,
+    Steps,
+)
+from teleop_sim.plant import LinearMotor
+from teleop_sim.site import DeviceReading, SimulatedDevice
+
+__all__ = [
+    "MATERIALS",
+    "Delayed",
+    "DeviceReading",
+    "Environment",
+    "ForceOperator",
+    "ForceProfile",
+    "FreeSpace",
+    "Hold",
+    "HuntCrossley",
+    "ImpedanceOperator",
+    "KelvinVoigt",
+    "LinearMotor",
+    "Load",
+    "MaterialPreset",
+    "PiecewiseLinear",
+    "RandomReference",
+    "Reference",
+    "RepeatedSteps",
+    "ScheduledEnvironment",
+    "SimulatedDevice",
+    "Sinusoid",
+    "StepForce",
+    "Steps",
+    "material",
+]

@@ -1,0 +1,26 @@
+"""ament_python package teleop_slave."""
+
+from setuptools import find_packages, setup
+
+PACKAGE_NAME = "teleop_slave"
+
+setup(
+    name=PACKAGE_NAME,
+    version="0.1.0",
+    packages=find_packages(exclude=["test"]),
+    package_data={PACKAGE_NAME: ["py.typed"]},
+    data_files=[
+        ("share/ament_index/resource_index/packages", ["resource/" + PACKAGE_NAME]),
+        ("share/" + PACKAGE_NAME, ["package.xml"]),
+    ],
+    install_requires=["setuptools"],
+    zip_safe=False,
+    maintainer="teleop developers",
+    maintainer_email="teleop@example.org",
+    description=(
+        "Slave site: DOB acceleration control, RFOB, convergence terms, applies the "
+        "delayed command from the master."
+    ),
+    license="Apache-2.0",
+    entry_points={"console_scripts": ["teleop_slave_node = teleop_slave.node:main"]},
+)

@@ -1,0 +1,83 @@
+"""Slave site controller: applies the master's delayed command with DOB acceleration control.
+
+Per period (thesis 4.3-4.4): the RFOB estimates the contact force f_s (4.7); the command from
+the master carries the slave force reference A_n·q̈_ref (the "K_n i_ref" of 4.27/4.36) and the
+master's state at its issue time; the slave adds the convergence terms toward that state
+(4.26) and the DOB turns the acceleration into a force (4.5). Its state goes back stamped with
+the measurement time and an `echo_stamp` for the observer-predictor. A stale or missing command
+link puts the slave in its safe state: hold the current position with a soft, force-limited
+PD, and say so in `SlaveOutput.safe`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from teleop_core.control.bilateral import MotionGains
+from teleop_core.device import LM2070, DeviceParameters
+from teleop_core.samples import JointSample
+from teleop_core.site import ObserverConfig, RemoteLink, device_observers
+
+
+@dataclass(frozen=True)
+class SlaveConfig:
+    """Parameters of the slave site controller (SI units)."""
+
+    dt: float
+    nominal: DeviceParameters = LM2070
+    observers: ObserverConfig = field(default_factory=ObserverConfig)
+    convergence: MotionGains = field(default_factory=MotionGains)
+    stale_timeout_s: float = 0.05
+    hold_stiffness: float = 400.0
+    """Safe-state position gain (1/s²)."""
+    hold_damping: float = 40.0
+    """Safe-state velocity gain (1/s)."""
+    hold_force_limit_n: float = 3.0
+    """Force bound of the safe state (N)."""
+
+
+@dataclass(frozen=True, slots=True)
+class SlaveOutput:
+    """One period's result: device force command, the state to publish, and whether safe."""
+
+    force_command_n: float
+    state: JointSample
+    safe: bool
+
+
+class SlaveController:
+    """Slave of the teleoperation pair; the ROS node and the offline runner both run this."""
+
+    def __init__(self, config: SlaveConfig) -> None:
+        self.config = config
+        self.acceleration, self.rfob = device_observers(config.nominal, config.observers, config.dt)
+        self.link = RemoteLink(config.stale_timeout_s)
+        self._hold_position: float | None = None
+        self.dropped_device_samples = 0
+
+    def on_command(self, command: JointSample, now: float) -> bool:
+        """A (delayed) command from the master arrived at local time `now`."""
+        return self.link.accept(command, now)
+
+    def step(self, device: JointSample) -> SlaveOutput | None:
+        """One control period on a device sample; None when the sample is not finite."""
+        if not device.is_finite():
+            self.dropped_device_samples += 1
+            return None
+        cfg = self.config
+        now, q, v = device.stamp, device.position, device.velocity
+        force = self.rfob.update(self.acceleration.applied_force_n, v)
+        command = self.link.last
+        if command is None or not self.link.fresh(now):
+            if self._hold_position is None:
+                self._hold_position = q
+            a = cfg.hold_stiffness * (self._hold_position - q) - cfg.hold_damping * v
+            u = self.acceleration.command(a, v, cfg.hold_force_limit_n)
+            return SlaveOutput(u, JointSample(now, q, v, force), safe=True)
+        self._hold_position = None
+        a = command.effort / cfg.nominal.mass_kg + cfg.convergence.convergence(
+            command.position, command.velocity, q, v
+        )
+        u = self.acceleration.command(a, v)
+        echo = command.stamp + (now - self.link.last_arrival)
+        return SlaveOutput(u, JointSample(now, q, v, force, echo), safe=False)
