@@ -21,7 +21,7 @@ from builtin_interfaces.msg import Time
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
-from teleop_core.samples import EnvironmentEstimate, JointSample
+from teleop_core.samples import ECHO_NAME, EnvironmentEstimate, JointSample
 
 CONTROL_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST,
@@ -48,10 +48,6 @@ CLOCK_QOS = QoSProfile(
     durability=DurabilityPolicy.VOLATILE,
 )
 
-ECHO_NAME = "echo_stamp"
-"""Second `JointState.name` entry of a sample that answers a remote one (see `JointSample`)."""
-
-
 def to_time(seconds: float) -> Time:
     """Seconds (float) to builtin_interfaces/Time."""
     ns = round(seconds * 1e9)
@@ -59,8 +55,8 @@ def to_time(seconds: float) -> Time:
 
 
 def from_time(stamp: Time) -> float:
-    """builtin_interfaces/Time to seconds (float)."""
-    return float(stamp.sec) + float(stamp.nanosec) * 1e-9
+    """builtin_interfaces/Time to seconds (float), rounded once from the integer nanoseconds."""
+    return (int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)) / 1e9
 
 
 def to_joint_state(sample: JointSample, joint: str) -> JointState:

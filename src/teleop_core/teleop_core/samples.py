@@ -38,6 +38,10 @@ class JointSample(NamedTuple):
         )
 
 
+ECHO_NAME = "echo_stamp"
+"""Second `JointState.name` entry of a sample that answers a remote one; its position is the
+echoed stamp (s). Written by `contract.to_joint_state` and `bag.BagWriter.write_joint_sample`."""
+
 CONTACT_FLAG = "in_contact"
 CONTACT_POSITION = "contact_position"
 UNCERTAINTY_PREFIX = "sigma_"

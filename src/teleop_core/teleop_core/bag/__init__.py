@@ -1,0 +1,40 @@
+"""Bag I/O without a ROS runtime: rosbag2 MCAP bags out, rosbag2/MCAP/sqlite3 bags in.
+
+`BagWriter` writes what ``ros2 bag record -s mcap`` writes (metadata.yaml + .mcap, CDR,
+offered QoS); the readers stream samples or messages in constant memory out of our bags and
+out of bags of other tools, and `bag_info` summarises one. Failures are `BagError`.
+"""
+
+from teleop_core.bag.reader import (
+    BagInfo,
+    TopicSummary,
+    bag_info,
+    iter_environment,
+    iter_joint_samples,
+    iter_messages,
+    iter_raw,
+    iter_wrench,
+)
+from teleop_core.bag.writer import (
+    CONTROL_QOS_PROFILE,
+    ENVIRONMENT_QOS_PROFILE,
+    EVENT_QOS_PROFILE,
+    QOS_PROFILES,
+    BagWriter,
+)
+
+__all__ = [
+    "CONTROL_QOS_PROFILE",
+    "ENVIRONMENT_QOS_PROFILE",
+    "EVENT_QOS_PROFILE",
+    "QOS_PROFILES",
+    "BagInfo",
+    "BagWriter",
+    "TopicSummary",
+    "bag_info",
+    "iter_environment",
+    "iter_joint_samples",
+    "iter_messages",
+    "iter_raw",
+    "iter_wrench",
+]
