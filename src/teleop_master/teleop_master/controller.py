@@ -9,7 +9,9 @@ Per period the master (thesis 4.2-4.4):
 3. evaluates the law: `bilateral` (4.17/4.18, or 4.35/4.36 with predicted values) gives both
    acceleration references; `motion` (4.27, thesis 6.2.2) leaves the master free and sends the
    PD reference on q_m − q̂_s to the slave;
-4. turns its own reference into a force with the DOB (4.5) and sends the slave its reference
+4. optionally adds the damping of the time-domain passivity controller
+   (`teleop_core.control.passivity`) when the operator port has become active;
+5. turns its own reference into a force with the DOB (4.5) and sends the slave its reference
    as a force for the slave's nominal model (A_n·q̈_s, the "K_n i_ref" of 4.27), together with
    q_m and q̇_m, which the slave's convergence terms (4.26) act on.
 A stale slave link (nothing for `stale_timeout_s`) puts the master in its safe state: zero
@@ -23,6 +25,7 @@ from enum import StrEnum
 from typing import Protocol
 
 from teleop_core.control.bilateral import BilateralGains, MotionGains, bilateral_accelerations
+from teleop_core.control.passivity import PassivityObserverController
 from teleop_core.control.predictor import ObserverPredictor
 from teleop_core.device import LM2070, DeviceParameters
 from teleop_core.errors import ConfigError
@@ -78,6 +81,9 @@ class MasterConfig:
     motion: MotionGains = field(default_factory=MotionGains)
     predictor_cutoff_rad_s: float = 20.0
     stale_timeout_s: float = 0.05
+    passivity: bool = False
+    """Time-domain passivity observer/controller at the operator port (bilateral mode)."""
+    passivity_max_damping_n_s_per_m: float = 200.0
 
 
 @dataclass(frozen=True, slots=True)
@@ -106,6 +112,11 @@ class MasterController:
         self.predictor = (
             ObserverPredictor(config.dt, config.motion, config.predictor_cutoff_rad_s)
             if config.predictor
+            else None
+        )
+        self.passivity = (
+            PassivityObserverController(config.dt, config.passivity_max_damping_n_s_per_m)
+            if config.passivity
             else None
         )
         self.dropped_device_samples = 0
@@ -164,6 +175,8 @@ class MasterController:
 
         if cfg.mode is ControlMode.BILATERAL:
             a_m, a_s = bilateral_accelerations(cfg.bilateral, q_m, v_m, f_m, q_s, v_s, f_s)
+            if self.passivity is not None:
+                a_m += self.passivity.update(-f_m, v_m) / cfg.nominal.mass_kg
             u = self.acceleration.command(a_m, v_m)
         else:
             a_s = cfg.motion.pd(q_m, v_m, q_s, v_s)

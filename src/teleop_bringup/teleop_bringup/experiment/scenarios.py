@@ -26,9 +26,12 @@ from teleop_bringup.experiment.settings import (
 from teleop_channel.delay_line import DelayLine
 from teleop_channel.delay_models import build_delay_model
 from teleop_core.control.bilateral import BilateralGains, MotionGains
+from teleop_core.estimation.contact_models import CONTACT_MODELS
+from teleop_core.estimation.estimator import EnvironmentEstimator, make_environment_estimator
+from teleop_core.estimation.rls import ESTIMATORS
 from teleop_core.device import LM2070
 from teleop_core.errors import ConfigError
-from teleop_core.samples import JointSample
+from teleop_core.samples import EnvironmentEstimate, JointSample
 from teleop_core.site import ObserverConfig
 from teleop_master.controller import (
     ControlMode,
@@ -44,7 +47,15 @@ from teleop_sim.environments import (
     ScheduledEnvironment,
     material,
 )
-from teleop_sim.operators import Delayed, ImpedanceOperator, Sinusoid
+from teleop_master.rendering import EstimatedEnvironment, RenderingConfig
+from teleop_sim.operators import (
+    Delayed,
+    ImpedanceOperator,
+    RandomReference,
+    Reference,
+    Sinusoid,
+    Steps,
+)
 from teleop_sim.plant import LinearMotor
 from teleop_sim.site import SimulatedDevice
 from teleop_slave.controller import SlaveConfig, SlaveController
@@ -79,6 +90,8 @@ SETTINGS = SettingTable(
         Setting("contact_position", 0.015, "environment surface position q_e (m)", -0.04, 0.04),
         Setting("contact_start", 3.0, "time the environment appears (s)", 0.0, 600.0),
         Setting("hard_start", 6.0, "time hard_material replaces material (s)", 0.0, 600.0),
+        Setting("reference", "cosine", "operator reference: A(1-cos), repeated steps 0→2A, "
+                "or band-limited random around A", choices=("cosine", "steps", "random")),
         Setting("motion_start", 1.0, "time the operator starts to move (s)", 0.0, 600.0),
         Setting("amplitude", 0.01, "operator reference amplitude A (m): q_ref = A(1-cos)",
                 0.0, 0.02),
@@ -89,6 +102,19 @@ SETTINGS = SettingTable(
         Setting("rfob_cutoff", 500.0, "RFOB bandwidth g_r (rad/s)", 1.0, 1e4),
         Setting("predictor_cutoff", 20.0, "network-disturbance filter g_nw (rad/s)", 0.1, 1e4),
         Setting("stale_timeout", 0.05, "link watchdog on both sites (s)", 0.001, 10.0),
+        Setting("passivity", False, "time-domain passivity observer/controller on the master"),
+        Setting("estimator.model", "spring_damper", "contact model fitted at the slave and "
+                "rendered at the master", choices=tuple(CONTACT_MODELS)),
+        Setting("estimator.estimator", "rls", "RLS variant", choices=tuple(ESTIMATORS)),
+        Setting("estimator.forgetting", 0.999, "forgetting factor λ", 1e-6, 1.0),
+        Setting("estimator.window", 0, "window r (averaged / sliding); 0 = its default",
+                0, 100000),
+        Setting("estimator.contact_threshold", 0.3, "contact detection threshold (N)",
+                1e-6, 100.0),
+        Setting("estimator.force_lag", True, "match the RFOB lag in the regressors"),
+        Setting("estimate_period", 0.01, "period of /slave/environment (s)", 0.0002, 1.0),
+        Setting("rendering.smoothing", 0.05, "time constant of the rendered-θ update (s)",
+                0.0, 10.0),
         *_gain_settings("bilateral", BilateralGains(), "bilateral gain"),
         *_gain_settings("motion", MotionGains(), "motion gain"),
         *network_settings(),
@@ -113,6 +139,13 @@ class Scenario:
         return build_teleoperation(self.name, values)
 
 
+_LOCAL_FEEDBACK: dict[str, Value] = {
+    "duration": 12.0, "delay": 0.3, "mode": "bilateral", "predictor": True,
+    "force_feedback": "local", "contact_start": 0.0, "contact_position": 0.01,
+    "motion_start": 1.0,
+}
+"""Common settings of the 6.2.5 experiments: 300 ms each way, estimator at the slave."""
+
 SCENARIOS: dict[str, Scenario] = {
     s.name: s
     for s in (
@@ -130,6 +163,24 @@ SCENARIOS: dict[str, Scenario] = {
              "force_feedback": "none", "material": "soft_sponge", "hard_material": "stiff_rubber",
              "contact_start": 3.0, "hard_start": 6.0, "motion_start": 1.5,
              "frequency": 2.0 / 3.0},
+        ),
+        Scenario(
+            "thesis-6.2.5-1",
+            "delay + local force feedback (4.28-4.36), soft sponge, repeated pushes",
+            {**_LOCAL_FEEDBACK, "material": "soft_sponge", "reference": "steps",
+             "amplitude": 0.01, "frequency": 0.25},
+        ),
+        Scenario(
+            "thesis-6.2.5-2",
+            "delay + local force feedback, medium sponge, free and contact motion alternating",
+            {**_LOCAL_FEEDBACK, "material": "medium_sponge", "reference": "cosine",
+             "frequency": 0.5},
+        ),
+        Scenario(
+            "thesis-6.2.5-3",
+            "delay + local force feedback, hard sponge, random position reference",
+            {**_LOCAL_FEEDBACK, "material": "hard_sponge", "reference": "random",
+             "frequency": 0.5},
         ),
     )
 }
@@ -149,12 +200,39 @@ def _gains(
     return cls(**{f.name: float(values[f"{prefix}.{f.name}"]) for f in fields(cls)})
 
 
+def _reference(values: Mapping[str, Value], rng: np.random.Generator) -> Reference:
+    """The operator's intended motion, starting at rest at 0 (before the Delayed shift)."""
+    amplitude, frequency = float(values["amplitude"]), float(values["frequency"])
+    kind = str(values["reference"])
+    if kind == "cosine":
+        return Sinusoid(amplitude, frequency, offset=amplitude, phase=-0.5 * math.pi)
+    if kind == "steps":
+        period = 1.0 / frequency
+        count = math.ceil(float(values["duration"]) * frequency) + 1
+        levels = [(k * period + half, 2.0 * amplitude * (1 - i))
+                  for k in range(count) for i, half in enumerate((0.0, 0.5 * period))]
+        return Steps(levels, rise_time=min(0.2, 0.25 * period))
+    return RandomReference(amplitude, frequency, float(values["duration"]), rng, offset=amplitude)
+
+
+def _estimator(values: Mapping[str, Value], observers: ObserverConfig) -> EnvironmentEstimator:
+    window = int(values["estimator.window"])
+    return make_environment_estimator(
+        str(values["estimator.model"]),
+        str(values["estimator.estimator"]),
+        forgetting=float(values["estimator.forgetting"]),
+        window=window or None,
+        contact_threshold_n=float(values["estimator.contact_threshold"]),
+        force_lag_rad_s=observers.rfob_cutoff_rad_s if values["estimator.force_lag"] else None,
+    )
+
+
 def _environment(values: Mapping[str, Value]) -> Environment:
     q_e = float(values["contact_position"])
-    segments: list[tuple[float, Environment]] = [
-        (0.0, FreeSpace()),
-        (float(values["contact_start"]), material(str(values["material"]), q_e)),
-    ]
+    start = float(values["contact_start"])
+    segments: list[tuple[float, Environment]] = [(start, material(str(values["material"]), q_e))]
+    if start > 0.0:
+        segments.insert(0, (0.0, FreeSpace()))
     if values["hard_material"]:
         if float(values["hard_start"]) <= float(values["contact_start"]):
             raise ConfigError("hard_start must come after contact_start")
@@ -170,13 +248,10 @@ def build_teleoperation(name: str, values: Mapping[str, Value]) -> Setup:
         raise ConfigError(f"control_rate_hz={rate:g}: must divide {SIM_RATE_HZ:g} Hz")
     dt = 1.0 / rate
     seed = int(values["seed"])
-    rngs = [np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(4)]
+    rngs = [np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(6)]
     amplitude = float(values["amplitude"])
     motion_start = float(values["motion_start"])
-    reference = Delayed(
-        Sinusoid(amplitude, float(values["frequency"]), offset=amplitude, phase=-0.5 * math.pi),
-        motion_start,
-    )
+    reference = Delayed(_reference(values, rngs[4]), motion_start)
     hand = ImpedanceOperator(reference, stiffness=float(values["operator.stiffness"]),
                              damping=float(values["operator.damping"]))
     master_device = SimulatedDevice(LinearMotor(LM2070, rate_hz=SIM_RATE_HZ, rng=rngs[0]), hand)
@@ -192,19 +267,32 @@ def build_teleoperation(name: str, values: Mapping[str, Value]) -> Setup:
     if not predictor:
         # The convergence terms belong to the observer-predictor structure (4.25/4.26).
         motion = replace(motion, convergence_position=0.0, convergence_velocity=0.0)
+    feedback = ForceFeedback(str(values["force_feedback"]))
+    estimator: EnvironmentEstimator | None = None
+    environment_line: DelayLine[EnvironmentEstimate] | None = None
+    renderer: EstimatedEnvironment | None = None
+    if feedback is ForceFeedback.LOCAL:
+        estimator = _estimator(values, observers)
+        environment_line = DelayLine(build_delay_model(network_spec(values, "backward")), rngs[5])
+        renderer = EstimatedEnvironment(
+            RenderingConfig(model=str(values["estimator.model"]),
+                            smoothing_s=float(values["rendering.smoothing"]))
+        )
     master = MasterController(
         MasterConfig(
             dt=dt,
             observers=observers,
             mode=ControlMode(str(values["mode"])),
             predictor=predictor,
-            force_feedback=ForceFeedback(str(values["force_feedback"])),
+            force_feedback=feedback,
             render_point=RenderPoint(str(values["render_point"])),
             bilateral=_gains(BilateralGains, "bilateral", values),
             motion=motion,
             predictor_cutoff_rad_s=float(values["predictor_cutoff"]),
             stale_timeout_s=float(values["stale_timeout"]),
-        )
+            passivity=bool(values["passivity"]),
+        ),
+        renderer,
     )
     slave = SlaveController(
         SlaveConfig(dt=dt, observers=observers, convergence=motion,
@@ -227,6 +315,9 @@ def build_teleoperation(name: str, values: Mapping[str, Value]) -> Setup:
         slave=slave,
         forward=forward,
         backward=backward,
+        environment=environment_line,
+        estimator=estimator,
+        estimate_period_s=float(values["estimate_period"]),
         reference_amplitude_m=amplitude,
         motion_start_s=motion_start,
         free_motion_end_s=contact,
