@@ -26,7 +26,7 @@ import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 
-from teleop_core.errors import ConfigError
+from teleop_core.errors import ConfigError, EstimationError
 from teleop_core.estimation.contact_models import ContactModel, make_contact_model
 from teleop_core.samples import EnvironmentEstimate
 
@@ -89,7 +89,7 @@ class EstimatedEnvironment:
             return
         try:
             theta = self.model.theta_from(estimate.parameters)
-        except Exception:  # noqa: BLE001 - a malformed estimate must never stop the master
+        except EstimationError:  # a malformed estimate must never stop the master
             self.rejected += 1
             return
         q_e = estimate.contact_position

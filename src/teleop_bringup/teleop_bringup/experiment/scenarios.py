@@ -26,11 +26,11 @@ from teleop_bringup.experiment.settings import (
 from teleop_channel.delay_line import DelayLine
 from teleop_channel.delay_models import build_delay_model
 from teleop_core.control.bilateral import BilateralGains, MotionGains
+from teleop_core.device import LM2070
+from teleop_core.errors import ConfigError
 from teleop_core.estimation.contact_models import CONTACT_MODELS
 from teleop_core.estimation.estimator import EnvironmentEstimator, make_environment_estimator
 from teleop_core.estimation.rls import ESTIMATORS
-from teleop_core.device import LM2070
-from teleop_core.errors import ConfigError
 from teleop_core.samples import EnvironmentEstimate, JointSample
 from teleop_core.site import ObserverConfig
 from teleop_master.controller import (
@@ -40,6 +40,7 @@ from teleop_master.controller import (
     MasterController,
     RenderPoint,
 )
+from teleop_master.rendering import EstimatedEnvironment, RenderingConfig
 from teleop_sim.environments import (
     MATERIALS,
     Environment,
@@ -47,7 +48,6 @@ from teleop_sim.environments import (
     ScheduledEnvironment,
     material,
 )
-from teleop_master.rendering import EstimatedEnvironment, RenderingConfig
 from teleop_sim.operators import (
     Delayed,
     ImpedanceOperator,

@@ -330,7 +330,8 @@ class HuntCrossley(_LinearContactModel):
             return 0.0
         k = theta[0]
         n = self.exponent
-        return (k if k > 0.0 else 0.0) * penetration ** (n + 1.0) / (n + 1.0)
+        d_n1: float = penetration ** (n + 1.0)
+        return (k if k > 0.0 else 0.0) * d_n1 / (n + 1.0)
 
     def __repr__(self) -> str:
         return f"HuntCrossley(exponent={self.exponent})"
