@@ -79,7 +79,7 @@ def run(args: argparse.Namespace) -> int:
         figures=not args.no_figures,
     )
     if args.json:
-        print(json.dumps(metrics, indent=2))
+        print(json.dumps(export.json_safe(metrics), indent=2))
     else:
         print(export.summary(metrics))
         for path in written:

@@ -71,11 +71,12 @@ def summary(metrics: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
-def _json_safe(value: Any) -> Any:
+def json_safe(value: Any) -> Any:
+    """`value` with non-finite floats as None, so that the output is strict JSON."""
     if isinstance(value, float) and not math.isfinite(value):
         return None
     if isinstance(value, dict):
-        return {k: _json_safe(v) for k, v in value.items()}
+        return {k: json_safe(v) for k, v in value.items()}
     if isinstance(value, np.generic):
         return value.item()
     return value
@@ -94,7 +95,7 @@ def write_outputs(
     written = []
     metrics_path = out / METRICS_FILE
     document = {"metrics": metrics, "settings": rec.setup.settings}
-    metrics_path.write_text(json.dumps(_json_safe(document), indent=2) + "\n", encoding="utf-8")
+    metrics_path.write_text(json.dumps(json_safe(document), indent=2) + "\n", encoding="utf-8")
     written.append(metrics_path)
     if figures:
         written.append(response_figure(rec, out / FIGURE_FILE))

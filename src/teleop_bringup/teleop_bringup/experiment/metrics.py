@@ -9,6 +9,12 @@ applied the command the master issued at echo(t) (its `echo_stamp`), so
   exerts on the hand, f_s the force the slave exerts on the environment — what the operator
   feels now against what the slave feels when the command gets there.
 Samples where the slave applies no command (start-up, safe state) carry no echo and are left out.
+
+The first contact of a run cannot be rendered locally (no estimate exists before it), so
+`force_transparency_rmse_known_n` repeats the transparency measure over the contacts that start
+after the first one has ended. Energy: E(t) = ∫ F_hand q̇_m dt, the work the operator has done on
+the teleoperator (true hand force); a passive loop keeps it ≥ 0 (it cannot return more than it
+received), so `operator_energy_min_j` < 0 flags an active, energy-generating loop.
 """
 
 from __future__ import annotations
@@ -20,6 +26,9 @@ import numpy as np
 from teleop_bringup.experiment.runner import Recording
 
 TRAVEL_MARGIN_M = 1e-3
+PASSIVITY_TOLERANCE_J = 2e-3
+"""Energy the operator may get back beyond what it put in before a run counts as active (J):
+covers the observer noise of a passive run (a few mJ over 12 s)."""
 
 
 def _rms(x: np.ndarray) -> float:
@@ -33,6 +42,15 @@ def paired_master(rec: Recording, name: str) -> tuple[np.ndarray, np.ndarray]:
     out = np.full(t.shape, math.nan)
     out[valid] = np.interp(echo[valid], t, rec[name])
     return out, valid
+
+
+def _after_first_contact(contact: np.ndarray) -> np.ndarray:
+    """Mask of the contact samples from the second contact episode on."""
+    edges = np.flatnonzero(np.diff(contact.astype(np.int8)) == -1)
+    out = np.zeros_like(contact)
+    if edges.size:
+        out[edges[0] + 1:] = contact[edges[0] + 1:]
+    return out
 
 
 def compute_metrics(rec: Recording) -> dict[str, Any]:
@@ -62,15 +80,22 @@ def compute_metrics(rec: Recording) -> dict[str, Any]:
     bounded = bool(valid.any() and np.nanmax(np.abs(e_q[valid])) <= bound)
     sim_seconds = float(setup.duration_s)
     wall = rec.wall_seconds
+    energy = np.cumsum(-rec["f_operator"] * rec["v_m"]) * setup.dt
+    passivity = setup.master.passivity
     return {
         "scenario": setup.scenario,
         "position_rmse_m": _rms(e_q[valid]),
         "position_rmse_free_m": _rms(e_q[free]),
         "reference_amplitude_m": setup.reference_amplitude_m,
         "force_transparency_rmse_n": _rms(e_f[contact]),
+        "force_transparency_rmse_known_n": _rms(e_f[_after_first_contact(contact)]),
         "peak_contact_force_n": float(np.max(rec["f_environment"], initial=0.0)),
         "max_abs_command_n": float(max(np.max(np.abs(rec["u_m"])), np.max(np.abs(rec["u_s"])))),
         "stable": bool(finite and inside and bounded),
+        "passive": bool(np.min(energy, initial=0.0) >= -PASSIVITY_TOLERANCE_J),
+        "operator_energy_min_j": float(np.min(energy, initial=0.0)),
+        "operator_energy_final_j": float(energy[-1]) if energy.size else 0.0,
+        "passivity_dissipated_j": passivity.dissipated_j if passivity is not None else 0.0,
         "samples_free": int(free.sum()),
         "samples_contact": int(contact.sum()),
         "sim_seconds": sim_seconds,

@@ -142,7 +142,7 @@ class Scenario:
 _LOCAL_FEEDBACK: dict[str, Value] = {
     "duration": 12.0, "delay": 0.3, "mode": "bilateral", "predictor": True,
     "force_feedback": "local", "contact_start": 0.0, "contact_position": 0.01,
-    "motion_start": 1.0,
+    "motion_start": 1.0, "bilateral.force_damping": 10.0, "bilateral.force_gain": 8.0,
 }
 """Common settings of the 6.2.5 experiments: 300 ms each way, estimator at the slave."""
 
@@ -320,7 +320,7 @@ def build_teleoperation(name: str, values: Mapping[str, Value]) -> Setup:
         estimate_period_s=float(values["estimate_period"]),
         reference_amplitude_m=amplitude,
         motion_start_s=motion_start,
-        free_motion_end_s=contact,
+        free_motion_end_s=contact if contact > 0.0 else math.inf,
         settings=dict(values),
     )
 

@@ -1,0 +1,129 @@
+"""Delay-compensation comparison: one scenario swept over delay × force feedback × passivity.
+
+Every point is an independent offline run (`teleop experiment` with `--set` overrides), so the
+sweep runs them in parallel processes; each run is deterministic, so the table does not depend
+on the number of workers.
+"""
+
+from __future__ import annotations
+
+import itertools
+import os
+from collections.abc import Sequence
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+
+from teleop_bringup.experiment.metrics import compute_metrics
+from teleop_bringup.experiment.runner import run
+from teleop_bringup.experiment.scenarios import scenario
+
+COLUMNS = (
+    "force_transparency_rmse_n",
+    "force_transparency_rmse_known_n",
+    "position_rmse_m",
+    "peak_contact_force_n",
+    "stable",
+    "passive",
+    "operator_energy_min_j",
+    "passivity_dissipated_j",
+)
+
+
+@dataclass(frozen=True)
+class SweepPoint:
+    """One run of the sweep."""
+
+    delay_s: float
+    feedback: str
+    passivity: bool
+
+
+def _run_point(args: tuple[str, SweepPoint, tuple[str, ...]]) -> dict[str, Any]:
+    name, point, extra = args
+    chosen = scenario(name)
+    values = chosen.resolve([
+        *extra,
+        f"delay={point.delay_s}",
+        f"force_feedback={point.feedback}",
+        f"passivity={'on' if point.passivity else 'off'}",
+    ])
+    metrics = compute_metrics(run(chosen.build(values)))
+    row: dict[str, Any] = {"delay_s": point.delay_s, "feedback": point.feedback,
+                           "passivity": point.passivity}
+    row.update({k: metrics[k] for k in COLUMNS})
+    return row
+
+
+def points(delays: Sequence[float], feedbacks: Sequence[str],
+           passivity: Sequence[bool]) -> list[SweepPoint]:
+    """The grid, delay-major."""
+    return [SweepPoint(d, f, p) for d, f, p in itertools.product(delays, feedbacks, passivity)]
+
+
+def validate(name: str, grid: Sequence[SweepPoint], extra: Sequence[str]) -> None:
+    """Resolve every point's settings before anything runs (ConfigError on bad input)."""
+    chosen = scenario(name)
+    for point in grid:
+        chosen.resolve([*extra, f"delay={point.delay_s}", f"force_feedback={point.feedback}"])
+
+
+def sweep(name: str, grid: Sequence[SweepPoint], extra: Sequence[str],
+          jobs: int | None = None) -> list[dict[str, Any]]:
+    """Run every point (in `jobs` processes; default: one per core) and return the rows."""
+    tasks = [(name, p, tuple(extra)) for p in grid]
+    workers = max(1, min(jobs or os.cpu_count() or 1, len(tasks)))
+    if workers == 1:
+        return [_run_point(t) for t in tasks]
+    with ProcessPoolExecutor(max_workers=workers) as pool:
+        return list(pool.map(_run_point, tasks))
+
+
+def table(rows: Sequence[dict[str, Any]]) -> str:
+    """Fixed-width text table of the rows."""
+    head = (f"{'delay s':>8} {'feedback':>8} {'TDPA':>4} {'transp. N':>10} {'known N':>9} "
+            f"{'pos mm':>8} {'peak N':>7} {'stable':>6} {'passive':>7} {'E_min mJ':>9} "
+            f"{'diss. mJ':>9}")
+    lines = [head, "-" * len(head)]
+    for r in rows:
+        lines.append(
+            f"{r['delay_s']:8.2f} {r['feedback']:>8} {'on' if r['passivity'] else 'off':>4} "
+            f"{r['force_transparency_rmse_n']:10.3f} {r['force_transparency_rmse_known_n']:9.3f} "
+            f"{r['position_rmse_m'] * 1e3:8.3f} {r['peak_contact_force_n']:7.2f} "
+            f"{'yes' if r['stable'] else 'NO':>6} {'yes' if r['passive'] else 'NO':>7} "
+            f"{r['operator_energy_min_j'] * 1e3:9.2f} "
+            f"{r['passivity_dissipated_j'] * 1e3:9.2f}"
+        )
+    return "\n".join(lines)
+
+
+def figure(rows: Sequence[dict[str, Any]], title: str, path: Path) -> Path:
+    """Force transparency against delay, one line per feedback mode (dashed: TDPA on)."""
+    fig, ax = plt.subplots(figsize=(8, 5))
+    keys = sorted({(r["feedback"], r["passivity"]) for r in rows})
+    for feedback, passive in keys:
+        sel = sorted((r for r in rows if r["feedback"] == feedback and r["passivity"] == passive),
+                     key=lambda r: r["delay_s"])
+        x = [r["delay_s"] for r in sel]
+        y = [r["force_transparency_rmse_n"] for r in sel]
+        (line,) = ax.plot(x, y, "--" if passive else "-", marker="o",
+                          label=f"{feedback}{' + TDPA' if passive else ''}")
+        bad = [(xi, yi) for xi, yi, r in zip(x, y, sel, strict=True) if not r["stable"]]
+        if bad:
+            ax.plot(*zip(*bad, strict=True), "x", color=line.get_color(), markersize=12,
+                    markeredgewidth=2)
+    ax.set_xlabel("one-way delay (s)")
+    ax.set_ylabel("force transparency error, rms over contact (N)")
+    ax.set_title(f"{title}  (x: unstable)")
+    ax.grid(True, alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
