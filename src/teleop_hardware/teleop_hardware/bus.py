@@ -1,0 +1,70 @@
+"""Which CAN bus, and opening it as a canopen network (python-can underneath).
+
+`socketcan` is a real bus (Linux, e.g. channel `can0`); `virtual` connects the buses of one
+process by channel name; `udp_multicast` connects processes on this host. A udp_multicast bus is
+told apart by its UDP *port*: Linux delivers a datagram to every socket bound to the port that
+joined any group, so two groups on one port hear each other, and a sender hears itself.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import can
+import canopen
+from can.interfaces.udp_multicast import UdpMulticastBus
+from teleop_core.errors import ConfigError
+
+from teleop_hardware.errors import DriveError
+
+INTERFACES = ("udp_multicast", "virtual", "socketcan")
+"""python-can interfaces the hardware package is meant for (a real rig uses socketcan)."""
+BITRATES = (125_000, 250_000, 500_000, 1_000_000)
+"""CAN bitrates (bit/s) accepted; a real bus must match the drive's."""
+DEFAULT_UDP_GROUP = UdpMulticastBus.DEFAULT_GROUP_IPv4
+DEFAULT_UDP_PORT = 43113
+"""python-can's default udp_multicast port."""
+NOTIFIER_CYCLE_S = 0.05
+"""Receive-thread poll period of our canopen networks (s): bounds how long disconnect takes."""
+
+
+@dataclass(frozen=True, slots=True)
+class BusConfig:
+    """python-can interface, channel, bitrate (bit/s) and, for udp_multicast, UDP port."""
+
+    interface: str = "virtual"
+    channel: str = "teleop"
+    bitrate: int = 1_000_000
+    port: int = DEFAULT_UDP_PORT
+
+    def __post_init__(self) -> None:
+        if self.interface not in INTERFACES:
+            raise ConfigError(
+                f"can.interface {self.interface!r} is not one of {', '.join(INTERFACES)}"
+            )
+        if not self.channel:
+            raise ConfigError("can.channel must not be empty")
+        if self.bitrate not in BITRATES:
+            raise ConfigError(
+                f"can.bitrate {self.bitrate} is not one of {', '.join(map(str, BITRATES))}"
+            )
+        if not 1024 <= self.port <= 65535:
+            raise ConfigError(f"can.port {self.port} is not in 1024..65535")
+
+    def __str__(self) -> str:
+        port = f":{self.port}" if self.interface == "udp_multicast" else ""
+        return f"{self.interface}:{self.channel}{port}"
+
+
+def open_network(bus: BusConfig) -> canopen.Network:
+    """A connected canopen network on `bus`; DriveError when the bus cannot be opened."""
+    network = canopen.Network()
+    network.NOTIFIER_CYCLE = NOTIFIER_CYCLE_S
+    options: dict[str, object] = {"bitrate": bus.bitrate}
+    if bus.interface == "udp_multicast":
+        options["port"] = bus.port
+    try:
+        network.connect(interface=bus.interface, channel=bus.channel, **options)
+    except (can.CanError, OSError, ValueError) as exc:
+        raise DriveError(f"cannot open CAN bus {bus}: {exc}") from exc
+    return network

@@ -1,0 +1,452 @@
+"""An emulated CiA 402 drive in cyclic synchronous torque mode, wrapping the site simulator.
+
+The drive is a canopen `LocalNode` serving the bundled EDS (`profile.EDS_PATH`): SDO server,
+NMT slave with heartbeat producer (0x1017), EMCY producer, the CiA 402 power state machine
+(`profile.transition`), modes of operation 0x6060/0x6061 (only 0 and 10 = CST accepted) and
+the PDO mapping the master configures (read when NMT enters OPERATIONAL). On each SYNC, in
+NMT OPERATIONAL, it does what a drive does at its synchronisation point:
+
+1. latch the actual values of time t_k and send the synchronous TPDOs: statusword,
+   position (counts), velocity (velocity units), torque actual (per mille of 0x6076);
+2. apply the synchronous RPDOs received since the previous SYNC (controlword, target torque);
+3. advance the plant by the SYNC period T (0x1006, µs) holding the force
+   F = sat(target torque, ±max torque 0x6072) · F_r / 1000 in OPERATION ENABLED, else 0 —
+   so the torque actual reported at t_{k+1} is the force applied over [t_k, t_{k+1}].
+
+Quick stop (QUICK STOP ACTIVE) removes the torque at once and stays there (option code 6
+with an instant ramp). `inject_fault` raises an EMCY and enters FAULT; a rising edge of
+controlword bit 7 resets it (EMCY "error reset"). `stop_heartbeat` silences the heartbeat.
+`main` runs one drive as its own process on a bus (console script `teleop_emulated_drive`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+import threading
+from collections.abc import Sequence
+from types import FrameType, TracebackType
+from typing import Protocol
+
+import canopen
+import numpy as np
+from canopen import SdoAbortedError
+from canopen.objectdictionary import ODVariable
+from canopen.pdo import PdoMap
+from teleop_core.errors import ConfigError, TeleopError
+from teleop_core.samples import JointSample
+from teleop_sim.environments import FreeSpace
+from teleop_sim.environments import material as build_material
+from teleop_sim.operators import ImpedanceOperator, Load, Sinusoid
+from teleop_sim.plant import LinearMotor
+from teleop_sim.site import SimulatedDevice
+
+from teleop_hardware.bus import DEFAULT_UDP_GROUP, DEFAULT_UDP_PORT, BusConfig, open_network
+from teleop_hardware.profile import (
+    CONTROLWORD,
+    CYCLE_PERIOD,
+    CYCLIC_SYNCHRONOUS_TORQUE,
+    EDS_PATH,
+    ERROR_CODE,
+    ERROR_REGISTER,
+    MAX_TORQUE,
+    MODES_OF_OPERATION,
+    MODES_OF_OPERATION_DISPLAY,
+    MOTOR_RATED_TORQUE,
+    POSITION_ACTUAL,
+    STATUSWORD,
+    SW_INTERNAL_LIMIT,
+    TARGET_TORQUE,
+    TORQUE_ACTUAL,
+    VELOCITY_ACTUAL,
+    DriveFault,
+    DriveState,
+    pdo_maps,
+    statusword,
+    transition,
+)
+from teleop_hardware.scaling import INT16_MAX, DriveScaling
+
+SYNC_ID = 0x80
+"""COB-ID of SYNC (0x1005 default; the emulation does not support changing it)."""
+NMT_START, NMT_RESET_NODE, NMT_RESET_COMMUNICATION, NMT_PRE_OPERATIONAL = 1, 129, 130, 128
+_ABORT_VALUE_RANGE = 0x06090030
+
+
+class Reading(Protocol):
+    """What the plant returns: the measured sample (SI)."""
+
+    @property
+    def sample(self) -> JointSample:
+        """Measured position (m), velocity (m/s), applied force (N) at the reading time."""
+        ...
+
+
+class Plant(Protocol):
+    """The simulated axis behind the drive (`teleop_sim.site.SimulatedDevice` fits)."""
+
+    def advance(self, force_command_n: float, duration_s: float) -> Reading:
+        """Hold force u (N) for `duration_s` (s); return the reading at the end."""
+        ...
+
+    def read(self) -> Reading:
+        """The reading now, without stepping."""
+        ...
+
+
+class EmulatedDrive:
+    """A CiA 402 CST drive for `plant` as CANopen node `node_id` (see module docstring).
+
+    Thread-safe: bus callbacks run in the network's notifier thread, `inject_fault` and
+    `stop_heartbeat` may come from any thread.
+    """
+
+    def __init__(
+        self,
+        plant: Plant,
+        *,
+        node_id: int = 1,
+        scaling: DriveScaling | None = None,
+        eds_path: str = EDS_PATH,
+    ) -> None:
+        """Build the node (not yet on a bus); `scaling` converts the plant's SI values."""
+        if not 1 <= node_id <= 127:
+            raise ConfigError(f"node_id must be in 1..127, got {node_id}")
+        self._plant = plant
+        self._scaling = scaling if scaling is not None else DriveScaling()
+        self._node = canopen.LocalNode(node_id, canopen.import_od(eds_path, node_id))
+        self._od = self._node.object_dictionary
+        self._lock = threading.RLock()
+        self._state = DriveState.NOT_READY_TO_SWITCH_ON
+        self._controlword = 0
+        self._pending: list[PdoMap] = []
+        self._syncs = 0
+        self._limited = False
+        self._reading = plant.read()
+        self._network: canopen.Network | None = None
+        self._owns_network = False
+        self._node_id = node_id
+        self._node.add_write_callback(self._on_write)  # type: ignore[no-untyped-call]
+        for rpdo in pdo_maps(self._node.rpdo):
+            rpdo.add_callback(self._on_rpdo)
+        self._reset_objects(communication_only=False)
+
+    # -- bus attachment -------------------------------------------------------------------
+
+    @classmethod
+    def on_bus(
+        cls,
+        plant: Plant,
+        bus: BusConfig,
+        *,
+        node_id: int = 1,
+        scaling: DriveScaling | None = None,
+    ) -> EmulatedDrive:
+        """A drive on its own connection to `bus`, booted (DriveError if the bus fails)."""
+        drive = cls(plant, node_id=node_id, scaling=scaling)
+        network = open_network(bus)
+        drive._owns_network = True
+        drive.attach(network)
+        return drive
+
+    def attach(self, network: canopen.Network) -> None:
+        """Join `network` and boot: boot-up message, PRE-OPERATIONAL, heartbeat per 0x1017."""
+        network.add_node(self._node)
+        network.subscribe(SYNC_ID, self._on_sync)
+        network.subscribe(0, self._on_nmt)
+        self._network = network
+        with self._lock:
+            self._enter(DriveState.SWITCH_ON_DISABLED)
+            self._boot()
+
+    def close(self) -> None:
+        """Stop the heartbeat and leave the bus (disconnecting it when this drive opened it)."""
+        network = self._network
+        if network is None:
+            return
+        with self._lock:
+            self._node.nmt.stop_heartbeat()  # type: ignore[no-untyped-call]
+            self._network = None
+        if self._owns_network:
+            network.disconnect()
+        else:
+            network.unsubscribe(SYNC_ID, self._on_sync)
+            network.unsubscribe(0, self._on_nmt)
+            del network[self._node_id]
+
+    def __enter__(self) -> EmulatedDrive:
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        self.close()
+
+    # -- test hooks and inspection --------------------------------------------------------
+
+    @property
+    def node_id(self) -> int:
+        """CANopen node id."""
+        return self._node_id
+
+    @property
+    def state(self) -> DriveState:
+        """Current CiA 402 state."""
+        return self._state
+
+    @property
+    def syncs(self) -> int:
+        """SYNCs processed in NMT OPERATIONAL."""
+        return self._syncs
+
+    @property
+    def nmt_state(self) -> str:
+        """NMT state name (canopen's names)."""
+        return str(self._node.nmt.state)
+
+    @property
+    def reading(self) -> Reading:
+        """The plant reading at the latest SYNC."""
+        return self._reading
+
+    def object_value(self, index: int) -> int:
+        """Current value of integer object `index` (sub-index 0) of the drive."""
+        with self._lock:
+            return self._get(index)
+
+    def inject_fault(self, fault: DriveFault) -> None:
+        """Enter FAULT through FAULT REACTION ACTIVE; send EMCY `fault` and set 0x603F/0x1001."""
+        with self._lock:
+            self._enter(DriveState.FAULT_REACTION_ACTIVE)
+            self._store(ERROR_CODE, int(fault))
+            self._store(ERROR_REGISTER, fault.error_register)
+            if self._network is not None:
+                self._node.emcy.send(int(fault), fault.error_register)
+            self._enter(DriveState.FAULT)
+
+    def stop_heartbeat(self) -> None:
+        """Stop producing heartbeats (as a drive whose CAN link or firmware died would)."""
+        with self._lock:
+            self._node.nmt.stop_heartbeat()  # type: ignore[no-untyped-call]
+
+    # -- object store ---------------------------------------------------------------------
+
+    def _var(self, index: int) -> ODVariable:
+        obj = self._od[index]
+        if not isinstance(obj, ODVariable):
+            raise TeleopError(f"object 0x{index:04X} is not a variable in the drive's EDS")
+        return obj
+
+    def _store(self, index: int, value: int) -> None:
+        self._node.data_store.setdefault(index, {})[0] = self._var(index).encode_raw(value)
+
+    def _get(self, index: int) -> int:
+        return int(self._var(index).decode_raw(self._node.get_data(index, 0)))
+
+    def _reset_objects(self, *, communication_only: bool) -> None:
+        """Restore EDS defaults (0x1000–0x1FFF only when `communication_only`)."""
+        store = self._node.data_store
+        for index in list(store):
+            if not communication_only or 0x1000 <= index <= 0x1FFF:
+                del store[index]
+        if not communication_only:
+            self._store(MOTOR_RATED_TORQUE, self._scaling.rated_torque_mn)
+            self._store(MAX_TORQUE, self._scaling.max_torque_permille)
+            self._controlword = 0
+            self._pending.clear()
+        self._publish_actuals()
+
+    # -- state machine --------------------------------------------------------------------
+
+    def _enter(self, state: DriveState) -> None:
+        if state is self._state:
+            return
+        if self._state is DriveState.FAULT and self._network is not None:
+            self._store(ERROR_CODE, 0)
+            self._store(ERROR_REGISTER, 0)
+            self._node.emcy.reset()
+        self._state = state
+        self._store(STATUSWORD, statusword(state))
+
+    def _apply_controlword(self, word: int) -> None:
+        self._enter(transition(self._state, word, self._controlword))
+        self._controlword = word
+
+    def _on_write(self, index: int, subindex: int, od: ODVariable, data: bytes) -> None:
+        """Write hook of the object store (SDO downloads and applied RPDOs)."""
+        del subindex
+        with self._lock:
+            if index == CONTROLWORD:
+                self._apply_controlword(int(od.decode_raw(data)))
+            elif index == MODES_OF_OPERATION:
+                mode = int(od.decode_raw(data))
+                if mode not in (0, CYCLIC_SYNCHRONOUS_TORQUE):
+                    raise SdoAbortedError(_ABORT_VALUE_RANGE)
+                self._store(MODES_OF_OPERATION_DISPLAY, mode)
+
+    # -- bus callbacks --------------------------------------------------------------------
+
+    def _boot(self) -> None:
+        nmt = self._node.nmt
+        nmt.stop_heartbeat()  # type: ignore[no-untyped-call]
+        nmt.send_command(NMT_RESET_NODE)  # boot-up message
+        nmt.send_command(NMT_PRE_OPERATIONAL)  # starts the heartbeat per 0x1017
+
+    def _on_nmt(self, can_id: int, data: bytearray, timestamp: float) -> None:
+        """After canopen's NMT slave: map PDOs on start, restore defaults on reset."""
+        del can_id, timestamp
+        command, target = data[0], data[1]
+        if target not in (0, self._node_id):
+            return
+        with self._lock:
+            if command == NMT_START:
+                self._map_pdos()
+            elif command in (NMT_RESET_NODE, NMT_RESET_COMMUNICATION):
+                self._reset_objects(communication_only=command == NMT_RESET_COMMUNICATION)
+                if command == NMT_RESET_NODE:
+                    self._state = DriveState.NOT_READY_TO_SWITCH_ON
+                    self._enter(DriveState.SWITCH_ON_DISABLED)
+                self._boot()
+
+    def _map_pdos(self) -> None:
+        """Read the PDO configuration the master wrote; never listen to our own TPDOs."""
+        network = self._network
+        if network is None:
+            return
+        self._node.rpdo.read()  # type: ignore[no-untyped-call]
+        self._node.tpdo.read()  # type: ignore[no-untyped-call]
+        for tpdo in pdo_maps(self._node.tpdo):
+            cob_id = tpdo.cob_id
+            if cob_id is not None and tpdo.on_message in network.subscribers.get(cob_id, []):
+                network.unsubscribe(cob_id, tpdo.on_message)
+
+    def _on_rpdo(self, rpdo: PdoMap) -> None:
+        with self._lock:
+            if rpdo.trans_type is not None and rpdo.trans_type >= 254:
+                self._apply_rpdo(rpdo)
+            elif rpdo not in self._pending:
+                self._pending.append(rpdo)
+
+    def _apply_rpdo(self, rpdo: PdoMap) -> None:
+        for var in rpdo.map:
+            self._node.set_data(var.index, var.subindex, var.get_data())
+
+    def _publish_actuals(self) -> None:
+        s = self._reading.sample
+        scaling = self._scaling
+        rated = self._get(MOTOR_RATED_TORQUE) / 1000.0
+        torque = round(s.effort * 1000.0 / rated) if rated > 0.0 else 0
+        self._store(STATUSWORD, statusword(self._state) | (SW_INTERNAL_LIMIT * self._limited))
+        self._store(POSITION_ACTUAL, scaling.m_to_counts(s.position))
+        self._store(VELOCITY_ACTUAL, scaling.m_s_to_velocity(s.velocity))
+        self._store(TORQUE_ACTUAL, min(max(torque, -INT16_MAX), INT16_MAX))
+
+    def _force(self) -> float:
+        """Force (N) the power stage applies until the next SYNC."""
+        self._limited = False
+        if (
+            self._state is not DriveState.OPERATION_ENABLED
+            or self._get(MODES_OF_OPERATION_DISPLAY) != CYCLIC_SYNCHRONOUS_TORQUE
+        ):
+            return 0.0
+        limit = self._get(MAX_TORQUE)
+        target = self._get(TARGET_TORQUE)
+        applied = min(max(target, -limit), limit)
+        self._limited = applied != target
+        return applied * self._get(MOTOR_RATED_TORQUE) / 1e6
+
+    def _on_sync(self, can_id: int, data: bytearray, timestamp: float) -> None:
+        del can_id, data, timestamp
+        with self._lock:
+            if self._network is None or self._node.nmt.state != "OPERATIONAL":
+                return
+            self._syncs += 1
+            self._publish_actuals()
+            for tpdo in pdo_maps(self._node.tpdo):
+                every = tpdo.trans_type
+                if tpdo.enabled and every and every <= 240 and self._syncs % every == 0:
+                    for var in tpdo.map:
+                        var.set_data(self._node.get_data(var.index, var.subindex))
+                    tpdo.transmit()
+            pending, self._pending = self._pending, []
+            for rpdo in pending:
+                self._apply_rpdo(rpdo)
+            force = self._force()
+            self._reading = self._plant.advance(force, self._get(CYCLE_PERIOD) * 1e-6)
+
+
+def build_plant(
+    material: str | None, contact_position_m: float, operator: bool, seed: int
+) -> SimulatedDevice:
+    """A `SimulatedDevice` on an LM2070 at 5 kHz with the load the options ask for."""
+    load: Load
+    if operator:
+        load = ImpedanceOperator(Sinusoid(amplitude=0.01, frequency_hz=0.5))
+    elif material is not None:
+        load = build_material(material, contact_position_m)
+    else:
+        load = FreeSpace()
+    motor = LinearMotor(rng=np.random.default_rng(seed))
+    return SimulatedDevice(motor, load)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Console script `teleop_emulated_drive`: one emulated drive on a bus until SIGINT/SIGTERM."""
+    parser = argparse.ArgumentParser(
+        prog="teleop_emulated_drive",
+        description="Emulated CiA 402 CST drive (LM2070 simulator) as a CANopen node.",
+    )
+    parser.add_argument("--node-id", type=int, default=1, help="CANopen node id (1..127)")
+    parser.add_argument("--interface", default="udp_multicast", help="python-can interface")
+    parser.add_argument(
+        "--channel", default=DEFAULT_UDP_GROUP,
+        help="bus channel (udp_multicast: multicast group address)",
+    )
+    parser.add_argument(
+        "--port", type=int, default=DEFAULT_UDP_PORT,
+        help="udp_multicast port: one port per bus (groups on one port hear each other)",
+    )
+    parser.add_argument("--bitrate", type=int, default=1_000_000)
+    load = parser.add_mutually_exclusive_group()
+    load.add_argument("--material", help="slave site: environment preset of teleop_sim")
+    load.add_argument(
+        "--operator", action="store_true",
+        help="master site: an impedance operator tracking a 1 cm, 0.5 Hz sinusoid",
+    )
+    parser.add_argument(
+        "--contact-position", type=float, default=0.01, help="environment surface (m)"
+    )
+    parser.add_argument("--seed", type=int, default=0, help="simulator noise seed")
+    args = parser.parse_args(argv)
+    stop = threading.Event()
+
+    def _stop(signum: int, frame: FrameType | None) -> None:
+        del signum, frame
+        stop.set()
+
+    signal.signal(signal.SIGINT, _stop)
+    signal.signal(signal.SIGTERM, _stop)
+    try:
+        bus = BusConfig(args.interface, args.channel, args.bitrate, args.port)
+        plant = build_plant(args.material, args.contact_position, args.operator, args.seed)
+        drive = EmulatedDrive.on_bus(plant, bus, node_id=args.node_id)
+    except TeleopError as exc:
+        print(f"teleop_emulated_drive: {exc}", file=sys.stderr)
+        return 2
+    with drive:
+        print(
+            f"teleop_emulated_drive: node {drive.node_id} on {bus}",
+            flush=True,
+        )
+        while not stop.wait(0.2):
+            pass
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
+

@@ -1,0 +1,372 @@
+"""`teleop_hardware_node`: a CiA 402 CST drive as the site's device node (rclpy LifecycleNode).
+
+Same contract as `teleop_sim_node`: it subscribes `device/command` (JointState, effort[0] =
+actuator force command, N) and publishes `device/state` (position m, velocity m/s, effort =
+applied force N, stamp = the SYNC at which the drive sampled), both with `CONTROL_QOS`; with
+`role` set the topics are `/master/device/…` or `/slave/device/…`, else they are relative to
+the node's namespace. Commands with a non-finite effort or stamp, or older than the last one,
+are dropped and counted. Transitions: configure = connect, identity, SDO configuration;
+activate = OPERATION ENABLED and cyclic exchange; deactivate = quick stop, then disabled;
+cleanup = disconnect; shutdown and error = safe state, disconnect. `~/estop`
+(std_srvs/Trigger) latches a quick stop until deactivate + activate. The safety logic is
+`teleop_hardware.safety`, run in the client's cycle thread (docs/hardware.md).
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from collections.abc import Mapping, Sequence
+
+from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
+from rclpy.lifecycle.publisher import LifecyclePublisher
+from rclpy.node import Node
+from rclpy.subscription import Subscription
+from sensor_msgs.msg import JointState
+from std_srvs.srv import Trigger
+from teleop_core.contract import CONTROL_QOS, from_joint_state, to_joint_state
+from teleop_core.device import LM2070, THESIS_FORCE_LIMIT_N
+from teleop_core.errors import TeleopError
+from teleop_core.node_runtime import Diagnostics, Param, Parameters, Value, Wake, now_s, run
+from teleop_core.samples import JointSample
+
+from teleop_core import topics
+from teleop_hardware.bus import (
+    BITRATES,
+    DEFAULT_UDP_GROUP,
+    DEFAULT_UDP_PORT,
+    INTERFACES,
+    BusConfig,
+)
+from teleop_hardware.cia402 import DriveClient, DriveConfig
+from teleop_hardware.emulated_drive import EmulatedDrive, build_plant
+from teleop_hardware.profile import EDS_PATH, EMULATED_IDENTITY, SAFE_STATES, Identity
+from teleop_hardware.safety import SafetyLimits, Trip
+from teleop_hardware.scaling import LM2070_RATED_FORCE_N, DriveScaling
+
+NODE_NAME = "teleop_hardware_node"
+AT_CONFIGURE = "read at configure"
+_SOFT_MARGIN_M = 0.005
+
+PARAMETERS: list[Param] = [
+    Param("role", "", "site: master | slave (absolute /<role>/device topics); '' = topics "
+          "relative to the namespace", choices=("", "master", "slave"), read_only=True,
+          reason="fixes the topics"),
+    Param("joint", "", "joint name in device/state ('' = role, else the namespace's name)",
+          read_only=True, reason="names the messages"),
+    Param("autostart", False, "configure and activate at start-up", read_only=True,
+          reason="used once at start-up"),
+    Param("can.interface", "udp_multicast", "python-can interface (a real bus: socketcan)",
+          choices=INTERFACES),
+    Param("can.channel", DEFAULT_UDP_GROUP, "bus channel: socketcan can0, udp_multicast a "
+          "multicast group, virtual any name"),
+    Param("can.port", DEFAULT_UDP_PORT, "udp_multicast UDP port: one port per bus (groups "
+          "sharing a port hear each other)", 1024, 65535),
+    Param("can.bitrate", 1_000_000, "CAN bitrate (bit/s): " + ", ".join(map(str, BITRATES)),
+          BITRATES[0], BITRATES[-1]),
+    Param("node_id", 1, "CANopen node id of the drive", 1, 127),
+    Param("vendor_id", EMULATED_IDENTITY.vendor_id, "expected vendor-ID (0x1018:1)", 0,
+          2**32 - 1),
+    Param("product_code", EMULATED_IDENTITY.product_code, "expected product code (0x1018:2)",
+          0, 2**32 - 1),
+    Param("eds_path", "", "EDS of the drive ('' = the bundled CiA 402 CST EDS)"),
+    Param("rate_hz", 1000.0, "cycle (SYNC) rate = device/state rate (Hz)", 10.0, 10_000.0),
+    Param("scaling.encoder_resolution_m", LM2070.encoder_resolution_m,
+          "metres per position count of 0x6064 (m)", 1e-9, 1e-2),
+    Param("scaling.velocity_unit_m_s", 1e-6, "m/s per unit of velocity actual 0x606C",
+          1e-9, 1.0),
+    Param("scaling.rated_force_n", LM2070_RATED_FORCE_N,
+          "force of 1000 per mille torque, the motor rated torque 0x6076 (N)", 1e-3, 1e4),
+    Param("force_limit_n", THESIS_FORCE_LIMIT_N,
+          "actuator force saturation (N), also written as max torque 0x6072", 1e-3, 1e4),
+    Param("position_min_m", LM2070.position_min_m + _SOFT_MARGIN_M,
+          "soft lower position limit (m): no force pushing further down", -10.0, 10.0),
+    Param("position_max_m", LM2070.position_max_m - _SOFT_MARGIN_M,
+          "soft upper position limit (m): no force pushing further up", -10.0, 10.0),
+    Param("watchdog_periods", 50, "quick stop after this many cycles without a fresh command",
+          1, 100_000),
+    Param("heartbeat_timeout_s", 0.3, "quick stop when the drive's heartbeat is silent this "
+          "long (s); the drive produces every third of it", 0.003, 60.0),
+    Param("emulate", False, "run an emulated drive in this process on the bus (for tests and "
+          "demos; use can.interface virtual)"),
+    Param("emulation.material", "", "emulated slave site: environment preset ('' = free "
+          "space)"),
+    Param("emulation.contact_position_m", 0.01, "emulated environment surface (m)", -0.04,
+          0.04),
+    Param("emulation.operator", False, "emulated master site: an impedance operator"),
+    Param("emulation.seed", 0, "emulated simulator noise seed", 0, 2**31 - 1),
+]
+"""All but role, joint and autostart are read at configure (change them while unconfigured)."""
+
+
+def _validate(values: Mapping[str, Value]) -> str | None:
+    lo, hi = values["position_min_m"], values["position_max_m"]
+    if isinstance(lo, float) and isinstance(hi, float) and lo >= hi:
+        return f"position_min_m = {lo} must be below position_max_m = {hi}"
+    if values["can.bitrate"] not in BITRATES:
+        return f"can.bitrate = {values['can.bitrate']} is not one of {BITRATES}"
+    return None
+
+
+class HardwareDeviceNode(LifecycleNode):
+    """Lifecycle device node around a `DriveClient` (and, with `emulate`, an `EmulatedDrive`)."""
+
+    def __init__(self, **kwargs: object) -> None:
+        """Declare the parameters (ConfigError names a bad one), diagnostics and the e-stop."""
+        super().__init__(NODE_NAME, **kwargs)  # type: ignore[arg-type]
+        self.params = p = Parameters(self, PARAMETERS, validate=_validate)
+        role = p.get_str("role")
+        self._state_topic = topics.MASTER_DEVICE_STATE if role == "master" else (
+            topics.SLAVE_DEVICE_STATE if role == "slave" else "device/state")
+        self._command_topic = topics.MASTER_DEVICE_COMMAND if role == "master" else (
+            topics.SLAVE_DEVICE_COMMAND if role == "slave" else "device/command")
+        self.joint = p.get_str("joint") or role or (
+            self.get_namespace().strip("/").split("/")[-1] or "axis")
+        self._client: DriveClient | None = None
+        self._drive: EmulatedDrive | None = None
+        self._state_pub: LifecyclePublisher | None = None
+        self._command_sub: Subscription | None = None
+        self._last_command_stamp = -math.inf
+        self.dropped_nonfinite = 0
+        self.dropped_out_of_order = 0
+        self._log = self.get_logger()
+        self.create_service(Trigger, "~/estop", self._on_estop)
+        Diagnostics(self, self.get_fully_qualified_name(), self.counters)
+
+    # -- configuration --------------------------------------------------------------------
+
+    def _build(self) -> tuple[BusConfig, DriveConfig, SafetyLimits]:
+        """Parameters to the client's configuration (ConfigError names the bad value)."""
+        p = self.params
+        rate = p.get_float("rate_hz")
+        force_limit = p.get_float("force_limit_n")
+        bus = BusConfig(p.get_str("can.interface"), p.get_str("can.channel"),
+                        p.get_int("can.bitrate"), p.get_int("can.port"))
+        scaling = DriveScaling(
+            encoder_resolution_m=p.get_float("scaling.encoder_resolution_m"),
+            velocity_unit_m_s=p.get_float("scaling.velocity_unit_m_s"),
+            rated_force_n=p.get_float("scaling.rated_force_n"),
+            force_limit_n=force_limit,
+        )
+        config = DriveConfig(
+            node_id=p.get_int("node_id"),
+            identity=Identity(p.get_int("vendor_id"), p.get_int("product_code")),
+            rate_hz=rate,
+            heartbeat_timeout_s=p.get_float("heartbeat_timeout_s"),
+            scaling=scaling,
+            eds_path=p.get_str("eds_path") or EDS_PATH,
+        )
+        limits = SafetyLimits(
+            force_limit_n=force_limit,
+            position_min_m=p.get_float("position_min_m"),
+            position_max_m=p.get_float("position_max_m"),
+            watchdog_s=p.get_int("watchdog_periods") / rate,
+            heartbeat_timeout_s=config.heartbeat_timeout_s,
+        )
+        return bus, config, limits
+
+    # -- inspection -----------------------------------------------------------------------
+
+    @property
+    def client(self) -> DriveClient | None:
+        """The drive client while configured."""
+        return self._client
+
+    @property
+    def emulated_drive(self) -> EmulatedDrive | None:
+        """The in-process emulated drive while configured with `emulate`."""
+        return self._drive
+
+    def is_safe(self) -> bool:
+        """True when no torque can be applied: no cycle, or a latched trip and a safe state."""
+        client = self._client
+        if client is None or not client.cycling:
+            return True
+        return client.trip_reason is not None and client.state in SAFE_STATES
+
+    def counters(self) -> dict[str, float | int | str | bool]:
+        """What /diagnostics reports."""
+        client = self._client
+        values: dict[str, float | int | str | bool] = {
+            "dropped_nonfinite": self.dropped_nonfinite,
+            "dropped_out_of_order": self.dropped_out_of_order,
+            "safe": self.is_safe(),
+        }
+        if client is not None:
+            stats = client.stats
+            values.update(
+                cycles=stats.cycles, overruns=stats.overruns, samples=stats.samples,
+                unanswered=stats.unanswered,
+                drive_state=str(client.state), trip=str(client.trip_reason),
+                latency_s=client.latency_s,
+            )
+        return values
+
+    # -- transitions ----------------------------------------------------------------------
+
+    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Connect, check identity, configure the drive by SDO; create the topics."""
+        p = self.params
+        try:
+            bus, config, limits = self._build()
+            if p.get_bool("emulate"):
+                plant = build_plant(
+                    p.get_str("emulation.material") or None,
+                    p.get_float("emulation.contact_position_m"),
+                    p.get_bool("emulation.operator"),
+                    p.get_int("emulation.seed"),
+                )
+                self._drive = EmulatedDrive.on_bus(
+                    plant, bus, node_id=config.node_id, scaling=config.scaling
+                )
+            self._client = client = DriveClient(
+                bus, config, limits, on_sample=self._on_sample, on_event=self._on_event,
+                stamp_clock=lambda: now_s(self),
+            )
+            identity = client.connect()
+            client.configure()
+        except TeleopError as exc:
+            self._log.error(f"configure failed: {exc}")
+            self._release()
+            return TransitionCallbackReturn.FAILURE
+        self._last_command_stamp = -math.inf
+        self._state_pub = self.create_lifecycle_publisher(
+            JointState, self._state_topic, CONTROL_QOS
+        )
+        self._command_sub = self.create_subscription(
+            JointState, self._command_topic, self._on_command, CONTROL_QOS
+        )
+        self._log.info(
+            f"drive node {config.node_id} on {bus} configured (vendor "
+            f"0x{identity.vendor_id:08X}, product 0x{identity.product_code:08X}, "
+            f"{config.rate_hz:g} Hz CST)"
+        )
+        return super().on_configure(state)
+
+    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """OPERATION ENABLED (a FAULT is reset on the way) and start the cyclic exchange."""
+        client = self._client
+        if client is None:
+            return TransitionCallbackReturn.FAILURE
+        result = super().on_activate(state)
+        try:
+            client.enable()
+        except TeleopError as exc:
+            self._log.error(f"activate failed: {exc}")
+            super().on_deactivate(state)
+            return TransitionCallbackReturn.FAILURE
+        self._log.info("drive enabled (OPERATION ENABLED, cyclic synchronous torque)")
+        return result
+
+    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Quick stop, then disabled; stop the cyclic exchange (ERROR if the drive refuses)."""
+        client = self._client
+        ok = True
+        if client is not None:
+            try:
+                client.disable()
+            except TeleopError as exc:
+                self._log.error(f"deactivate: {exc}")
+                ok = False
+        result = super().on_deactivate(state)
+        return result if ok else TransitionCallbackReturn.ERROR
+
+    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Disconnect from the bus and drop the topics."""
+        self._release()
+        return super().on_cleanup(state)
+
+    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Safe state (quick stop, disabled) and disconnect."""
+        self.stop_hardware()
+        return super().on_shutdown(state)
+
+    def on_error(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Safe state and disconnect; the node returns to unconfigured."""
+        self.stop_hardware()
+        return super().on_error(state)
+
+    def stop_hardware(self) -> None:
+        """Quick stop, disable, disconnect, whatever the lifecycle state (idempotent)."""
+        client = self._client
+        if client is not None and client.cycling:
+            client.quick_stop(Trip.STOPPED)
+            try:
+                client.disable()
+            except TeleopError as exc:
+                self._log.error(f"safe stop: {exc}")
+        self._release()
+
+    def destroy_node(self) -> None:
+        """Leave the hardware in its safe state before the node goes away."""
+        self.stop_hardware()
+        super().destroy_node()
+
+    def _release(self) -> None:
+        client, self._client = self._client, None
+        drive, self._drive = self._drive, None
+        if client is not None:
+            client.disconnect()
+        if drive is not None:
+            drive.close()
+        if self._state_pub is not None:
+            self.destroy_lifecycle_publisher(self._state_pub)
+            self._state_pub = None
+        if self._command_sub is not None:
+            self.destroy_subscription(self._command_sub)
+            self._command_sub = None
+
+    # -- data path ------------------------------------------------------------------------
+
+    def _on_command(self, msg: JointState) -> None:
+        client = self._client
+        if client is None:
+            return
+        command = from_joint_state(msg)
+        if not (math.isfinite(command.stamp) and math.isfinite(command.effort)):
+            self.dropped_nonfinite += 1
+        elif command.stamp < self._last_command_stamp:
+            self.dropped_out_of_order += 1
+        else:
+            self._last_command_stamp = command.stamp
+            client.command(command.effort)
+            return
+        self._log.warning("force command dropped (non-finite or out of order)",
+                          throttle_duration_sec=1.0)
+
+    def _on_sample(self, sample: JointSample) -> None:
+        pub = self._state_pub
+        if pub is not None and self.context.ok():
+            pub.publish(to_joint_state(sample, self.joint))
+
+    def _on_event(self, text: str) -> None:
+        self._log.warning(text)
+
+    def _on_estop(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        del request
+        client = self._client
+        response.success = True
+        if client is None or not client.cycling:
+            response.message = "drive not enabled: no torque"
+            return response
+        client.quick_stop(Trip.ESTOP)
+        self._log.error("e-stop: quick stop latched; deactivate + activate to re-enable")
+        response.message = f"quick stop latched ({client.trip_reason})"
+        return response
+
+
+def _build() -> tuple[Node, Wake | None]:
+    node = HardwareDeviceNode()
+    if node.params.get_bool("autostart"):
+        node.trigger_configure()
+        node.trigger_activate()
+    return node, None
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Console script `teleop_hardware_node`."""
+    return run(NODE_NAME, _build, argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

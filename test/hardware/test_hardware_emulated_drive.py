@@ -1,0 +1,243 @@
+"""The emulated CiA 402 drive, stepped SYNC by SYNC by a bare canopen master (no client)."""
+
+import math
+import threading
+import uuid
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+
+import canopen
+import numpy as np
+import pytest
+from canopen.emcy import EmcyError
+from canopen.pdo import PdoMap
+from teleop_core.device import LM2070
+from teleop_core.errors import ConfigError
+from teleop_hardware.bus import BusConfig
+from teleop_hardware.emulated_drive import EmulatedDrive
+from teleop_hardware.profile import (
+    CW_ENABLE_OPERATION,
+    CW_FAULT_RESET,
+    CW_SHUTDOWN,
+    CW_SWITCH_ON,
+    EDS_PATH,
+    EMULATED_IDENTITY,
+    SW_INTERNAL_LIMIT,
+    DriveFault,
+    DriveState,
+)
+from teleop_sim.environments import FreeSpace
+from teleop_sim.plant import LinearMotor
+from teleop_sim.site import SimulatedDevice
+
+T = 1e-3  # SYNC period = the EDS default of 0x1006 (µs)
+
+
+@dataclass
+class Rig:
+    drive: EmulatedDrive
+    network: canopen.Network
+    node: canopen.RemoteNode
+    motion: int = 0
+    cond: threading.Condition = field(default_factory=threading.Condition)
+
+    def on_motion(self, pdo: PdoMap) -> None:
+        del pdo
+        with self.cond:
+            self.motion += 1
+            self.cond.notify_all()
+
+    def sync(self, n: int = 1) -> None:
+        """n SYNCs in lock step: each waits for the drive's TPDO2."""
+        for _ in range(n):
+            with self.cond:
+                before = self.motion
+                self.network.sync.transmit()
+                assert self.cond.wait_for(lambda b=before: self.motion > b, timeout=2.0)
+
+    def enable(self) -> None:
+        for word in (CW_SHUTDOWN, CW_SWITCH_ON, CW_ENABLE_OPERATION):
+            self.node.sdo[0x6040].raw = word
+        assert self.drive.state is DriveState.OPERATION_ENABLED
+
+
+@pytest.fixture
+def rig() -> Iterator[Rig]:
+    channel = f"emu-{uuid.uuid4().hex}"
+    motor = LinearMotor(rng=np.random.default_rng(3), force_noise_n=0.0)
+    drive = EmulatedDrive.on_bus(SimulatedDevice(motor, FreeSpace()), BusConfig("virtual", channel))
+    network = canopen.Network()
+    network.NOTIFIER_CYCLE = 0.05
+    network.connect(interface="virtual", channel=channel)
+    node = canopen.RemoteNode(1, canopen.import_od(EDS_PATH, 1))
+    network.add_node(node)
+    rig = Rig(drive, network, node)
+    node.tpdo.read()  # the drive's default mapping: TPDO1 status + torque, TPDO2 q + q̇
+    node.tpdo[2].add_callback(rig.on_motion)
+    node.sdo[0x6060].raw = 10
+    node.nmt.state = "OPERATIONAL"
+    try:
+        yield rig
+    finally:
+        network.disconnect()
+        drive.close()
+
+
+def test_identity_and_profile_objects(rig: Rig) -> None:
+    sdo = rig.node.sdo
+    assert sdo[0x1018][1].raw == EMULATED_IDENTITY.vendor_id
+    assert sdo[0x1018][2].raw == EMULATED_IDENTITY.product_code
+    assert sdo[0x1000].raw & 0xFFFF == 402  # CiA 402 device
+    assert sdo[0x6502].raw & 0x200  # CST supported
+    assert sdo[0x6061].raw == 10
+    od = canopen.import_od(EDS_PATH, 1)
+    assert od.device_information.vendor_number == EMULATED_IDENTITY.vendor_id
+    assert od.device_information.product_number == EMULATED_IDENTITY.product_code
+
+
+def test_only_no_mode_and_cst_are_accepted(rig: Rig) -> None:
+    with pytest.raises(canopen.SdoAbortedError) as err:
+        rig.node.sdo[0x6060].raw = 1  # profile position
+    assert err.value.code == 0x06090030
+    assert rig.node.sdo[0x6061].raw == 10
+
+
+def test_constant_force_from_rest_matches_the_analytic_response(rig: Rig) -> None:
+    """A q̈ = F − F_c − B q̇ from rest: q(t) = a (t − τ(1 − e^(−t/τ))), τ = A/B, a = (F−F_c)/B."""
+    rig.enable()
+    rig.node.sdo[0x6071].raw = 556  # per mille of 3.6 N
+    n = 100
+    rig.sync(n)
+    force = 556 * 3.6 / 1000
+    tau = LM2070.mass_kg / LM2070.viscous_friction_n_s_per_m
+    a = (force - LM2070.coulomb_friction_n) / LM2070.viscous_friction_n_s_per_m
+
+    def q(t: float) -> float:
+        return a * (t - tau * (1.0 - math.exp(-t / tau)))
+
+    assert rig.drive.reading.true_position_m == pytest.approx(q(n * T), rel=0.01)
+    # the TPDO of SYNC k carries the values latched at SYNC k, before the k-th advance
+    tpdo1, tpdo2 = rig.node.tpdo[1], rig.node.tpdo[2]
+    assert tpdo2.map[0].raw * 0.5e-6 == pytest.approx(q((n - 1) * T), rel=0.01)
+    assert tpdo2.map[1].raw * 1e-6 == pytest.approx(a * (1 - math.exp(-(n - 1) * T / tau)),
+                                                   rel=0.02)
+    assert tpdo1.map[1].raw == 556  # torque actual = the force applied over the last period
+    assert DriveState(rig.drive.state) is DriveState.OPERATION_ENABLED
+
+
+def test_max_torque_clamps_and_flags_internal_limit(rig: Rig) -> None:
+    rig.enable()
+    rig.node.sdo[0x6072].raw = 500
+    rig.node.sdo[0x6071].raw = -1000
+    rig.sync(2)
+    tpdo1 = rig.node.tpdo[1]
+    assert tpdo1.map[1].raw == -500
+    assert tpdo1.map[0].raw & SW_INTERNAL_LIMIT
+
+
+def test_no_torque_unless_operation_enabled(rig: Rig) -> None:
+    rig.node.sdo[0x6071].raw = 2000
+    rig.sync(20)
+    assert rig.drive.reading.true_position_m == 0.0
+    rig.node.sdo[0x6040].raw = CW_SHUTDOWN
+    rig.node.sdo[0x6040].raw = CW_SWITCH_ON
+    rig.sync(20)
+    assert rig.drive.reading.true_position_m == 0.0
+    assert rig.drive.state is DriveState.SWITCHED_ON
+
+
+def test_sync_is_ignored_outside_nmt_operational(rig: Rig) -> None:
+    rig.sync(3)
+    rig.node.nmt.state = "PRE-OPERATIONAL"
+    rig.node.sdo[0x1006].raw = 1000  # an SDO round trip: the NMT command was processed
+    rig.network.sync.transmit()
+    rig.node.sdo[0x1006].raw = 1000  # and so was the SYNC
+    assert rig.drive.syncs == 3
+
+
+def test_fault_sends_emcy_removes_torque_and_resets_on_bit7_edge(rig: Rig) -> None:
+    received: list[EmcyError] = []
+    got = threading.Event()
+
+    def on_emcy(err: EmcyError) -> None:
+        received.append(err)
+        got.set()
+
+    rig.node.emcy.add_callback(on_emcy)
+    rig.enable()
+    rig.drive.inject_fault(DriveFault.OVERCURRENT)
+    assert got.wait(2.0)
+    assert received[0].code == 0x2310
+    assert received[0].register == 0x03
+    sdo = rig.node.sdo
+    assert sdo[0x603F].raw == 0x2310
+    assert sdo[0x1001].raw == 0x03
+    sdo[0x6071].raw = 2000
+    rig.sync(20)
+    assert rig.drive.reading.true_position_m == 0.0
+    assert rig.node.tpdo[1].map[0].raw & 0x4F == 0x08  # FAULT
+    sdo[0x6040].raw = CW_ENABLE_OPERATION  # ignored in FAULT
+    assert rig.drive.state is DriveState.FAULT
+    got.clear()
+    sdo[0x6040].raw = CW_FAULT_RESET
+    assert rig.drive.state is DriveState.SWITCH_ON_DISABLED
+    assert got.wait(2.0)
+    assert received[-1].code == 0x0000  # EMCY error reset
+    assert sdo[0x603F].raw == 0
+    assert sdo[0x1001].raw == 0
+
+
+def test_heartbeat_runs_and_can_be_stopped(rig: Rig) -> None:
+    beats: list[int] = []
+    cond = threading.Condition()
+
+    def on_beat(state: int) -> None:
+        with cond:
+            beats.append(state)
+            cond.notify_all()
+
+    rig.node.nmt.add_heartbeat_callback(on_beat)
+    rig.node.sdo[0x1017].raw = 10
+    with cond:
+        assert cond.wait_for(lambda: len(beats) >= 3, timeout=2.0)
+    assert beats[-1] == 5  # OPERATIONAL
+    rig.drive.stop_heartbeat()
+    with cond:
+        before = len(beats)
+        assert not cond.wait_for(lambda: len(beats) > before + 1, timeout=0.1)
+
+
+def test_reset_node_boots_again_with_defaults(rig: Rig) -> None:
+    rig.enable()
+    rig.node.sdo[0x6072].raw = 100
+    boot = threading.Event()
+    rig.node.nmt.add_heartbeat_callback(lambda state: state == 0 and boot.set())
+    rig.node.nmt.state = "RESET"
+    assert boot.wait(2.0)
+    assert rig.node.sdo[0x6061].raw == 0
+    assert rig.node.sdo[0x6072].raw == 3233  # the drive's own scaling
+    assert rig.drive.state is DriveState.SWITCH_ON_DISABLED
+    assert rig.drive.nmt_state == "PRE-OPERATIONAL"
+
+
+def test_attach_to_a_shared_network_and_leave_it() -> None:
+    network = canopen.Network()
+    network.NOTIFIER_CYCLE = 0.05
+    network.connect(interface="virtual", channel=f"shared-{uuid.uuid4().hex}")
+    try:
+        motor = LinearMotor(rng=np.random.default_rng(0))
+        drive = EmulatedDrive(SimulatedDevice(motor, FreeSpace()), node_id=9)
+        drive.attach(network)
+        assert 9 in network
+        assert drive.nmt_state == "PRE-OPERATIONAL"
+        drive.close()
+        assert 9 not in network
+        assert 0x80 not in network.subscribers
+    finally:
+        network.disconnect()
+
+
+def test_node_id_out_of_range() -> None:
+    motor = LinearMotor(rng=np.random.default_rng(0))
+    with pytest.raises(ConfigError, match="node_id"):
+        EmulatedDrive(SimulatedDevice(motor, FreeSpace()), node_id=128)
