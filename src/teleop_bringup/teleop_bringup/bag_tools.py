@@ -1,0 +1,849 @@
+"""Record a live ROS graph into a rosbag2 MCAP bag and play a bag back (no rosbag2 needed).
+
+`record` subscribes type-agnostically (raw CDR) to the topics it discovers, with a QoS that
+matches every publisher of a topic, and writes each message at its receive time on the node's
+ROS clock (so `use_sim_time` works); the offered QoS of the publishers goes into the bag's
+metadata as ``ros2 bag record`` stores it (rosbag2 metadata version 9). `play` publishes the
+stored CDR bytes with the recorded QoS at the recorded log-time spacing, scaled by a rate, and
+can publish ``/clock``, loop, skip a start offset, filter and remap topics, and pause.
+
+Each call runs in its own rclpy `Context` with an `EventsExecutor` driven by `spin_once`, so
+it can run next to other nodes of the same process. Bag problems are `BagError`s, bad
+arguments `ConfigError`s; arguments and the bag's index are checked before any bag is created
+or anything published (a bag damaged behind an intact index can still fail mid-playback).
+"""
+
+from __future__ import annotations
+
+import functools
+import importlib
+import itertools
+import math
+import signal
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Callable, Collection, Iterator, Mapping, Sequence
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from pathlib import Path
+from types import TracebackType
+from typing import Any, Literal, Self
+
+import numpy as np
+import rclpy
+from builtin_interfaces.msg import Time
+from rclpy.context import Context
+from rclpy.duration import Duration
+from rclpy.executors import Executor
+from rclpy.experimental.events_executor import EventsExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.publisher import Publisher
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
+from rclpy.subscription import Subscription
+from rclpy.topic_or_service_is_hidden import topic_or_service_is_hidden
+from rclpy.utilities import try_shutdown
+from rclpy.validate_full_topic_name import validate_full_topic_name
+from rosbags.interfaces import (
+    Qos,
+    QosDurability,
+    QosHistory,
+    QosLiveliness,
+    QosReliability,
+    QosTime,
+)
+from rosbags.rosbag2 import Reader, ReaderError
+from rosgraph_msgs.msg import Clock
+from std_srvs.srv import Trigger
+from teleop_core.bag import BagInfo, BagWriter, bag_info, iter_raw
+from teleop_core.contract import CLOCK_QOS, CONTROL_QOS
+from teleop_core.errors import BagError, ConfigError, TeleopError
+from teleop_core.topics import CLOCK
+
+RECORD_DEPTH = 1000
+"""History depth of the recording subscriptions: 1 s of a 1 kHz stream may queue up."""
+DISCOVERY_PERIOD_S = 0.2
+"""How often the recorder looks for new topics and publishers (s)."""
+DEFAULT_DEPTH = 10
+"""Playback history depth when the bag does not know the publisher's (discovery reports 0)."""
+ACK_TIMEOUT_S = 1.0
+"""How long the player waits at the end for the readers of a reliable topic to acknowledge."""
+DEFAULT_CLOCK_HZ = 40.0
+"""Rate of ``/clock`` for a bare ``--clock`` (the ``ros2 bag play --clock`` default)."""
+GRAPH_TOPICS = frozenset({"/rosout", "/parameter_events"})
+"""Infrastructure topics that recording everything leaves out (every node publishes them)."""
+_SPIN_S = 0.05
+"""Longest single wait, so stop requests and signals are seen within this time (s)."""
+_LATENESS_BIN_S = 1e-5
+_LATENESS_BINS = 100_000
+
+Log = Callable[[str], None]
+
+
+def _stderr(line: str) -> None:
+    print(line, file=sys.stderr, flush=True)
+
+
+# --- QoS ---------------------------------------------------------------------------------
+
+
+def _qos_time(duration: Duration) -> QosTime:
+    sec, nsec = divmod(int(duration.nanoseconds), 1_000_000_000)
+    return QosTime(sec, nsec)
+
+
+def bag_qos(profile: QoSProfile) -> Qos:
+    """An offered rclpy QoS (as discovery reports it) -> the rosbags `Qos` stored in a bag."""
+    return Qos(
+        QosHistory(int(profile.history)),
+        int(profile.depth),
+        QosReliability(int(profile.reliability)),
+        QosDurability(int(profile.durability)),
+        _qos_time(profile.deadline),
+        _qos_time(profile.lifespan),
+        QosLiveliness(int(profile.liveliness)),
+        _qos_time(profile.liveliness_lease_duration),
+        bool(profile.avoid_ros_namespace_conventions),
+    )
+
+
+def recording_qos(offers: Sequence[QoSProfile]) -> QoSProfile:
+    """The subscription that matches every offer: reliable only if all publishers are
+    reliable, transient-local only if all are (the rule of ``ros2 bag record``)."""
+    reliable = bool(offers) and all(o.reliability == ReliabilityPolicy.RELIABLE for o in offers)
+    latched = bool(offers) and all(
+        o.durability == DurabilityPolicy.TRANSIENT_LOCAL for o in offers
+    )
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST,
+        depth=RECORD_DEPTH,
+        reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE,
+    )
+
+
+def playback_qos(offers: Sequence[Qos]) -> QoSProfile:
+    """The publisher QoS for recorded offers: best effort only if every recorded publisher
+    was, transient-local only if every one was, keep-last with the largest known depth
+    (`DEFAULT_DEPTH` when unknown); no offers gives the control QoS. Deadline, lifespan and
+    liveliness are not replayed (as ``ros2 bag play``)."""
+    if not offers:
+        return CONTROL_QOS
+    best_effort = all(o.reliability == QosReliability.BEST_EFFORT for o in offers)
+    latched = all(o.durability == QosDurability.TRANSIENT_LOCAL for o in offers)
+    depth = max(
+        (o.depth for o in offers if o.history == QosHistory.KEEP_LAST and o.depth > 0),
+        default=DEFAULT_DEPTH,
+    )
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST,
+        depth=depth,
+        reliability=ReliabilityPolicy.BEST_EFFORT if best_effort else ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE,
+    )
+
+
+def _policy_names(profile: QoSProfile) -> str:
+    return f"{profile.reliability.name.lower()}, {profile.durability.name.lower()}"
+
+
+_QOS_READ_FAILURES = (ReaderError, OSError, ValueError, KeyError, TypeError, AttributeError)
+
+
+def recorded_qos(path: Path | str) -> dict[str, list[Qos]]:
+    """Topic -> offered QoS profiles stored in the bag (metadata.yaml or MCAP channel
+    metadata); empty when the bag stores none or cannot be opened by rosbags."""
+    try:
+        reader = Reader(Path(path))
+        reader.open()
+    except _QOS_READ_FAILURES:
+        return {}
+    try:
+        found: dict[str, list[Qos]] = {}
+        for conn in reader.connections:
+            profiles = getattr(conn.ext, "offered_qos_profiles", None) or []
+            found.setdefault(conn.topic, []).extend(profiles)
+        return found
+    finally:
+        reader.close()
+
+
+# --- names and types ---------------------------------------------------------------------
+
+
+def message_class(msgtype: str) -> Any:
+    """The rclpy message class of ``package/msg/Name``, or None if it is not installed."""
+    parts = msgtype.split("/")
+    if len(parts) != 3:
+        return None
+    try:
+        module = importlib.import_module(f"{parts[0]}.{parts[1]}")
+    except ImportError:
+        return None
+    return getattr(module, parts[2], None)
+
+
+def _topic_name(name: str, what: str) -> str:
+    """`name` made absolute (a leading ``/`` is added) and checked against ROS naming rules."""
+    full = name if name.startswith("/") else "/" + name
+    try:
+        validate_full_topic_name(full)
+    except Exception as exc:  # rclpy raises its own untyped InvalidTopicNameException
+        reason = str(exc).splitlines()[0].removeprefix("Invalid topic name: ").rstrip(":")
+        raise ConfigError(f"{what} {name!r} is not a valid ROS topic name: {reason}") from None
+    return full
+
+
+def parse_remaps(items: Sequence[str]) -> dict[str, str]:
+    """``FROM:=TO`` strings -> {from topic: to topic}; both must be valid topic names."""
+    remap: dict[str, str] = {}
+    for item in items:
+        source, sep, target = item.partition(":=")
+        if not sep or not source or not target:
+            raise ConfigError(f"--remap {item!r}: expected FROM:=TO, e.g. /a:=/b")
+        remap[_topic_name(source, "remap source")] = _topic_name(target, "remap target")
+    return remap
+
+
+# --- rclpy context -----------------------------------------------------------------------
+
+
+def _check_domain(domain_id: int | None) -> None:
+    if domain_id is not None and not 0 <= domain_id <= 232:
+        raise ConfigError(f"--domain-id {domain_id}: must be in [0, 232]")
+
+
+@contextmanager
+def _ros(
+    name: str, domain_id: int | None, *, sim_time: bool = False
+) -> Iterator[tuple[Node, Executor]]:
+    """A node in a private context with an EventsExecutor; everything is torn down after."""
+    context = Context()
+    rclpy.init(context=context, domain_id=domain_id, signal_handler_options=SignalHandlerOptions.NO)
+    try:
+        node = Node(
+            name,
+            context=context,
+            enable_rosout=False,
+            start_parameter_services=False,
+            use_global_arguments=False,
+            parameter_overrides=[Parameter("use_sim_time", value=sim_time)],
+        )
+        executor = EventsExecutor(context=context)
+        executor.add_node(node)
+        try:
+            yield node, executor
+        finally:
+            executor.shutdown()
+            node.destroy_node()
+    finally:
+        try_shutdown(context=context)
+
+
+# --- recording ---------------------------------------------------------------------------
+
+
+@dataclass
+class RecordSummary:
+    """What `record` wrote: messages per topic, their types and the subscription QoS."""
+
+    path: Path
+    elapsed_s: float = 0.0
+    counts: dict[str, int] = field(default_factory=dict)
+    types: dict[str, str] = field(default_factory=dict)
+    qos: dict[str, str] = field(default_factory=dict)
+    skipped: dict[str, str] = field(default_factory=dict)
+
+    @property
+    def message_count(self) -> int:
+        """Messages over all topics."""
+        return sum(self.counts.values())
+
+    def format(self) -> str:
+        """One line per recorded topic (count, type, QoS) and per skipped one (why)."""
+        lines = [
+            f"recorded {self.message_count} messages on {len(self.counts)} topics "
+            f"in {self.elapsed_s:.1f} s to {self.path}"
+        ]
+        width = max((len(t) for t in (*self.counts, *self.skipped)), default=0)
+        lines += [
+            f"  {t:<{width}}  {n:>8d}  {self.types[t]}  ({self.qos[t]})"
+            for t, n in sorted(self.counts.items())
+        ]
+        lines += [f"  {t:<{width}}  skipped: {why}" for t, why in sorted(self.skipped.items())]
+        return "\n".join(lines)
+
+
+class _Recording:
+    """The recorder's subscriptions: discovery, QoS adaptation and writing."""
+
+    def __init__(
+        self, node: Node, bag: BagWriter, wanted: frozenset[str] | None, log: Log
+    ) -> None:
+        self.node = node
+        self.bag = bag
+        self.wanted = wanted
+        self.log = log
+        self.summary = RecordSummary(bag.path)
+        self._subs: dict[str, tuple[Subscription, QoSProfile, Any]] = {}
+        self._clock = node.get_clock()
+
+    def _wants(self, topic: str) -> bool:
+        if self.wanted is not None:
+            return topic in self.wanted
+        return not topic_or_service_is_hidden(topic) and topic not in GRAPH_TOPICS
+
+    def _skip(self, topic: str, why: str) -> None:
+        if self.summary.skipped.get(topic) != why:
+            self.summary.skipped[topic] = why
+            self.log(f"teleop bag record: skipping {topic}: {why}")
+
+    def discover(self) -> None:
+        """Subscribe to new topics and follow QoS changes of the publishers of known ones."""
+        for topic, types in self.node.get_topic_names_and_types():
+            if not self._wants(topic) or topic in self.summary.skipped:
+                continue
+            if len(types) != 1:
+                self._skip(topic, f"published with several types {sorted(types)}")
+                continue
+            offers = [i.qos_profile for i in self.node.get_publishers_info_by_topic(topic)]
+            if offers:
+                self._follow(topic, types[0], offers)
+
+    def _follow(self, topic: str, msgtype: str, offers: list[QoSProfile]) -> None:
+        wanted = recording_qos(offers)
+        current = self._subs.get(topic)
+        if current is None:
+            cls = message_class(msgtype)
+            if cls is None:
+                self._skip(topic, f"type {msgtype} is not installed here")
+                return
+            try:
+                self.bag.add_topic(topic, msgtype, bag_qos(offers[0]))
+            except BagError as exc:
+                self._skip(topic, str(exc))
+                return
+            if any(bag_qos(o) != bag_qos(offers[0]) for o in offers[1:]):
+                self.log(
+                    f"teleop bag record: {topic}: publishers offer different QoS; "
+                    "the bag stores the first one's"
+                )
+            self.summary.counts[topic] = 0
+            self.summary.types[topic] = msgtype
+        else:
+            sub, qos, cls = current
+            weaker = (
+                wanted.reliability == ReliabilityPolicy.BEST_EFFORT
+                and qos.reliability == ReliabilityPolicy.RELIABLE
+            ) or (
+                wanted.durability == DurabilityPolicy.VOLATILE
+                and qos.durability == DurabilityPolicy.TRANSIENT_LOCAL
+            )
+            if not weaker:
+                return
+            self.node.destroy_subscription(sub)
+        sub = self.node.create_subscription(
+            cls, topic, self._writer_for(topic), wanted, raw=True
+        )
+        self._subs[topic] = (sub, wanted, cls)
+        self.summary.qos[topic] = _policy_names(wanted)
+        verb = "recording" if current is None else "resubscribed"
+        self.log(f"teleop bag record: {verb} {topic} ({msgtype}; {_policy_names(wanted)})")
+
+    def _writer_for(self, topic: str) -> Callable[[bytes], None]:
+        counts = self.summary.counts
+        write = self.bag.write_raw
+        now = self._clock.now
+
+        def on_message(data: bytes) -> None:
+            write(topic, now().nanoseconds, data)
+            counts[topic] += 1
+
+        return on_message
+
+
+def _wanted_topics(topics: Collection[str] | None) -> frozenset[str] | None:
+    if topics is None:
+        return None
+    if not topics:
+        raise ConfigError("no topics to record: give topic names, or record all topics")
+    return frozenset(_topic_name(t, "topic") for t in topics)
+
+
+def record(
+    out: Path | str,
+    topics: Collection[str] | None = None,
+    *,
+    duration: float | None = None,
+    stop: threading.Event | None = None,
+    domain_id: int | None = None,
+    use_sim_time: bool = False,
+    overwrite: bool = False,
+    log: Log = _stderr,
+) -> RecordSummary:
+    """Record `topics` (all non-hidden ones but `GRAPH_TOPICS` when None) into bag `out`.
+
+    Runs until `duration` (s, wall clock) has passed or `stop` is set; the bag is finished
+    (index and metadata.yaml) on every way out, also when an exception ends the recording.
+    Topics and publishers are looked for every `DISCOVERY_PERIOD_S`, so late ones are caught;
+    a topic whose type is not installed or not a Jazzy type is skipped (and reported).
+    """
+    wanted = _wanted_topics(topics)
+    _check_domain(domain_id)
+    if duration is not None and not (math.isfinite(duration) and duration > 0.0):
+        raise ConfigError(f"--duration {duration}: must be a positive number of seconds")
+    stop = stop if stop is not None else threading.Event()
+    with BagWriter(out, overwrite=overwrite) as bag, _ros(
+        "teleop_bag_recorder", domain_id, sim_time=use_sim_time
+    ) as (node, executor):
+        recording = _Recording(node, bag, wanted, log)
+        start = time.monotonic()
+        end = math.inf if duration is None else start + duration
+        next_discovery = start
+        while not stop.is_set():
+            now = time.monotonic()
+            if now >= end:
+                break
+            if now >= next_discovery:
+                recording.discover()
+                next_discovery = now + DISCOVERY_PERIOD_S
+            executor.spin_once(timeout_sec=max(0.0, min(_SPIN_S, next_discovery - now, end - now)))
+        recording.summary.elapsed_s = time.monotonic() - start
+    if wanted is not None:
+        for topic in sorted(wanted - recording.summary.counts.keys()):
+            recording.summary.skipped.setdefault(topic, "no publisher was seen")
+    return recording.summary
+
+
+def record_command(
+    out: Path | str,
+    topics: Collection[str] | None = None,
+    *,
+    duration: float | None = None,
+    domain_id: int | None = None,
+    use_sim_time: bool = False,
+    overwrite: bool = False,
+) -> list[str]:
+    """The argv of ``teleop bag record`` with these settings (run with this interpreter)."""
+    argv = [sys.executable, "-m", "teleop_bringup.cli", "bag", "record", str(out)]
+    argv += ["--all"] if topics is None else ["--topics", *topics]
+    if duration is not None:
+        argv += ["--duration", repr(float(duration))]
+    if domain_id is not None:
+        argv += ["--domain-id", str(domain_id)]
+    if use_sim_time:
+        argv.append("--use-sim-time")
+    if overwrite:
+        argv.append("--overwrite")
+    return argv
+
+
+class RecordProcess:
+    """``teleop bag record`` as a child process: ``with RecordProcess(out, topics) as rec:``.
+
+    `stop` (also on leaving the block) sends SIGINT and waits; the recorder then finishes the
+    bag and prints its summary. Output goes to `log_path` if given, else it is collected and
+    returned by `stop`.
+    """
+
+    def __init__(
+        self,
+        out: Path | str,
+        topics: Collection[str] | None = None,
+        *,
+        duration: float | None = None,
+        domain_id: int | None = None,
+        use_sim_time: bool = False,
+        overwrite: bool = False,
+        env: Mapping[str, str] | None = None,
+        log_path: Path | None = None,
+    ) -> None:
+        self.argv = record_command(
+            out, topics, duration=duration, domain_id=domain_id,
+            use_sim_time=use_sim_time, overwrite=overwrite,
+        )
+        self.env = None if env is None else dict(env)
+        self.log_path = log_path
+        self.process: subprocess.Popen[str] | None = None
+
+    def start(self) -> None:
+        """Start the recorder (it subscribes within about one discovery period)."""
+        if self.process is not None:
+            raise TeleopError("the recorder process was already started")
+        if self.log_path is None:
+            self.process = subprocess.Popen(
+                self.argv, env=self.env, text=True,
+                stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+            )
+        else:
+            with self.log_path.open("w") as fh:
+                self.process = subprocess.Popen(
+                    self.argv, env=self.env, text=True, stdout=fh, stderr=subprocess.STDOUT
+                )
+
+    def stop(self, timeout: float = 10.0) -> tuple[int, str]:
+        """SIGINT, wait up to `timeout` s (then kill): (exit status, output if collected)."""
+        proc = self.process
+        if proc is None:
+            raise TeleopError("the recorder process was not started")
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGINT)
+        try:
+            output, _ = proc.communicate(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            output, _ = proc.communicate()
+            raise TeleopError(
+                f"the recorder did not stop within {timeout:g} s after SIGINT; killed it"
+            ) from None
+        return proc.returncode, output or ""
+
+    def __enter__(self) -> Self:
+        self.start()
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc_val: BaseException | None,
+        exc_tb: TracebackType | None,
+    ) -> Literal[False]:
+        if self.process is not None and self.process.returncode is None:
+            self.stop()
+        return False
+
+
+# --- playback ----------------------------------------------------------------------------
+
+
+class Schedule:
+    """When each message is due on a monotonic clock (s), and the bag time at a moment.
+
+    A message at log time t (ns) is due at ``origin + (t - begin) / rate``. Pausing freezes
+    the bag time; resuming moves the origin by the pause. A message is sent as soon as it is
+    due or, when the player fell behind, at once; if it went out more than its topic's
+    (scaled) period late, the origin moves by the excess, so the player never runs more than
+    one period behind and a stall is followed by at most one period's worth of catch-up
+    instead of a burst of everything that fell due during it.
+    """
+
+    def __init__(self, begin_ns: int, rate: float, origin: float) -> None:
+        if not (math.isfinite(rate) and rate > 0.0):
+            raise ConfigError(f"--rate {rate}: must be a positive number")
+        self.begin_ns = begin_ns
+        self.rate = rate
+        self.origin = origin
+        self.reanchors = 0
+        self._paused_at: float | None = None
+        self._last: dict[str, int] = {}
+
+    @property
+    def paused(self) -> bool:
+        """True between `pause` and `resume`."""
+        return self._paused_at is not None
+
+    def due(self, log_ns: int) -> float:
+        """Monotonic time (s) at which the message logged at `log_ns` is to be sent."""
+        return self.origin + (log_ns - self.begin_ns) * 1e-9 / self.rate
+
+    def bag_time_ns(self, now: float) -> int:
+        """The bag's log time (ns) at monotonic time `now`: frozen while paused, never
+        before the begin time (that is the time shown while waiting for the origin)."""
+        at = now if self._paused_at is None else self._paused_at
+        return self.begin_ns + max(round((at - self.origin) * self.rate * 1e9), 0)
+
+    def pause(self, now: float) -> bool:
+        """Freeze at `now`; False if already paused."""
+        if self._paused_at is not None:
+            return False
+        self._paused_at = now
+        return True
+
+    def resume(self, now: float) -> bool:
+        """Continue from where `pause` froze; False if not paused."""
+        if self._paused_at is None:
+            return False
+        self.origin += now - self._paused_at
+        self._paused_at = None
+        return True
+
+    def sent(self, topic: str, log_ns: int, now: float) -> float:
+        """Note that the message of `topic` logged at `log_ns` went out at `now`: its lateness (s).
+
+        Lateness beyond the gap to the previous message of the same topic moves the origin by
+        the excess (see the class docstring); the first message of a topic never does.
+        """
+        late = now - self.due(log_ns)
+        previous = self._last.get(topic)
+        if previous is not None:
+            period = (log_ns - previous) * 1e-9 / self.rate
+            if late > period:
+                self.origin += late - period
+                self.reanchors += 1
+        self._last[topic] = log_ns
+        return late
+
+    def restart(self, now: float) -> None:
+        """Start a pass (of a loop): the begin time is due at `now`, or at the resume."""
+        self.origin = now
+        if self._paused_at is not None:
+            self._paused_at = now
+        self._last.clear()
+
+
+class LatenessHistogram:
+    """Send lateness (s) in 10 µs bins up to 1 s (the last bin holds everything later)."""
+
+    def __init__(self) -> None:
+        self._bins = np.zeros(_LATENESS_BINS + 1, dtype=np.int64)
+
+    def add(self, late: float) -> None:
+        """Count one message sent `late` s after its due time (negative counts as 0)."""
+        self._bins[min(max(int(late / _LATENESS_BIN_S), 0), _LATENESS_BINS)] += 1
+
+    @property
+    def count(self) -> int:
+        """Messages counted."""
+        return int(self._bins.sum())
+
+    def quantile(self, q: float) -> float:
+        """Upper edge (s) of the bin holding quantile `q` in [0, 1]; NaN when empty."""
+        total = self.count
+        if total == 0:
+            return math.nan
+        index = int(np.searchsorted(np.cumsum(self._bins), q * total, side="left"))
+        return (index + 1) * _LATENESS_BIN_S
+
+
+@dataclass
+class PlaySummary:
+    """What `play` published: messages per (output) topic and how punctual they were."""
+
+    path: Path
+    counts: dict[str, int] = field(default_factory=dict)
+    passes: int = 0
+    elapsed_s: float = 0.0
+    late_p50_s: float = math.nan
+    late_p99_s: float = math.nan
+    late_max_bin_s: float = math.nan
+    reanchors: int = 0
+    skipped: dict[str, str] = field(default_factory=dict)
+
+    @property
+    def message_count(self) -> int:
+        """Messages over all topics."""
+        return sum(self.counts.values())
+
+    def format(self) -> str:
+        """Counts per topic, passes, lateness p50/p99 (µs) and re-anchorings."""
+        lines = [
+            f"played {self.message_count} messages from {self.path} in {self.elapsed_s:.2f} s "
+            f"({self.passes} full passes); lateness p50 {self.late_p50_s * 1e6:.0f} us, "
+            f"p99 {self.late_p99_s * 1e6:.0f} us, max {self.late_max_bin_s * 1e6:.0f} us; "
+            f"{self.reanchors} re-anchorings"
+        ]
+        width = max((len(t) for t in (*self.counts, *self.skipped)), default=0)
+        lines += [f"  {t:<{width}}  {n:>8d}" for t, n in sorted(self.counts.items())]
+        lines += [f"  {t:<{width}}  skipped: {why}" for t, why in sorted(self.skipped.items())]
+        return "\n".join(lines)
+
+
+@dataclass(frozen=True)
+class _Output:
+    publisher: Publisher
+    name: str
+
+
+class _Player:
+    """The player node's state: schedule, outputs, /clock and the pause services."""
+
+    def __init__(
+        self, node: Node, executor: Executor, schedule: Schedule, clock_hz: float | None,
+        end_ns: int, stop: threading.Event,
+    ) -> None:
+        self.node = node
+        self.end_ns = end_ns
+        self.executor = executor
+        self.schedule = schedule
+        self.stop = stop
+        self._clock_pub = None if clock_hz is None else node.create_publisher(
+            Clock, CLOCK, CLOCK_QOS
+        )
+        self._clock_period = math.inf if clock_hz is None else 1.0 / clock_hz
+        self._next_clock = -math.inf
+        node.create_service(Trigger, "~/pause", self._on_pause)
+        node.create_service(Trigger, "~/resume", self._on_resume)
+
+    def _on_pause(self, _: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        response.success = self.schedule.pause(time.monotonic())
+        response.message = "paused" if response.success else "already paused"
+        return response
+
+    def _on_resume(self, _: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        response.success = self.schedule.resume(time.monotonic())
+        response.message = "resumed" if response.success else "not paused"
+        return response
+
+    def _tick_clock(self, now: float) -> float:
+        """Publish /clock if due; the next moment something periodic is due."""
+        if self._clock_pub is None:
+            return math.inf
+        if now >= self._next_clock:
+            bag_ns = min(self.schedule.bag_time_ns(now), self.end_ns)
+            sec, nsec = divmod(bag_ns, 1_000_000_000)
+            self._clock_pub.publish(Clock(clock=Time(sec=sec, nanosec=nsec)))
+            self._next_clock = max(self._next_clock + self._clock_period, now)
+        return self._next_clock
+
+    def wait_until(self, target: Callable[[], float]) -> bool:
+        """Spin (services, /clock) until monotonic `target()`; False when stopped."""
+        while not self.stop.is_set():
+            now = time.monotonic()
+            next_clock = self._tick_clock(now)
+            due = math.inf if self.schedule.paused else target()
+            if now >= due:
+                return True
+            wait = min(due, next_clock) - now
+            self.executor.spin_once(timeout_sec=max(0.0, min(wait, _SPIN_S)))
+        return False
+
+
+def _play_plan(
+    path: Path, info: BagInfo, topics: Collection[str] | None, remap: Mapping[str, str],
+    clock: bool, log: Log,
+) -> tuple[dict[str, tuple[str, Any, QoSProfile]], dict[str, str]]:
+    """Source topic -> (output topic, message class, QoS), and the skipped topics (why)."""
+    present = {t.name: t.msgtype for t in info.topics}
+    if topics is not None:
+        wanted = {_topic_name(t, "topic") for t in topics}
+        if absent := sorted(wanted - present.keys()):
+            raise BagError(
+                f"topic {', '.join(absent)} not in bag {path}; topics present: "
+                + ", ".join(sorted(present))
+            )
+        present = {t: ty for t, ty in present.items() if t in wanted}
+    if unused := sorted(remap.keys() - present.keys()):
+        log(f"teleop bag play: --remap of {', '.join(unused)}: no such topic is played")
+    offered = recorded_qos(path)
+    plan: dict[str, tuple[str, Any, QoSProfile]] = {}
+    skipped: dict[str, str] = {}
+    for topic, msgtype in sorted(present.items()):
+        cls = message_class(msgtype)
+        out = remap.get(topic, topic)
+        if cls is None:
+            skipped[topic] = f"type {msgtype} is not installed here"
+        elif clock and out == CLOCK:
+            skipped[topic] = "--clock publishes /clock itself"
+        else:
+            plan[topic] = (out, cls, playback_qos(offered.get(topic, [])))
+    for topic, why in skipped.items():
+        log(f"teleop bag play: skipping {topic}: {why}")
+    if not plan:
+        raise BagError(f"bag {path} has no topic that can be played here")
+    return plan, skipped
+
+
+def _opened(
+    path: Path, topics: Collection[str], begin_ns: int
+) -> Iterator[tuple[str, int, bytes]]:
+    """(topic, log time, CDR) from `begin_ns` on, with the bag already opened and the
+    offset already skipped, so that neither delays the first message."""
+    messages = (
+        (topic, log_ns, data if isinstance(data, bytes) else bytes(data))
+        for topic, _, log_ns, data in iter_raw(path, topics)
+        if log_ns >= begin_ns
+    )
+    first = next(messages, None)
+    return itertools.chain([first] if first is not None else [], messages)
+
+
+def play(
+    bag: Path | str,
+    *,
+    rate: float = 1.0,
+    loop: bool = False,
+    start_offset: float = 0.0,
+    topics: Collection[str] | None = None,
+    remap: Mapping[str, str] | None = None,
+    clock_hz: float | None = None,
+    delay: float = 0.5,
+    start_paused: bool = False,
+    domain_id: int | None = None,
+    node_name: str = "teleop_bag_player",
+    stop: threading.Event | None = None,
+    log: Log = _stderr,
+) -> PlaySummary:
+    """Publish the messages of `bag` at their recorded log-time spacing divided by `rate`.
+
+    `start_offset` (s of bag time) skips the beginning, `topics` limits what is played,
+    `remap` renames output topics, `clock_hz` publishes ``/clock`` (rosgraph_msgs/Clock at
+    the bag time, frozen while paused, never past the last log time), `delay` (s) passes
+    between creating the publishers and the first message so that subscribers can match.
+    Services ``~/pause`` and ``~/resume`` (std_srvs/Trigger) pause and resume;
+    `start_paused` waits for the first resume. Runs until the end (forever with `loop`) or
+    until `stop` is set. Timing is described by `Schedule`.
+    """
+    path = Path(bag)
+    _check_domain(domain_id)
+    if not (math.isfinite(start_offset) and start_offset >= 0.0):
+        raise ConfigError(f"--start-offset {start_offset}: must be >= 0 s")
+    if clock_hz is not None and not (math.isfinite(clock_hz) and clock_hz > 0.0):
+        raise ConfigError(f"--clock {clock_hz}: must be a positive rate in Hz")
+    if not (math.isfinite(delay) and delay >= 0.0):
+        raise ConfigError(f"--delay {delay}: must be >= 0 s")
+    schedule = Schedule(0, rate, 0.0)
+    info = bag_info(path)
+    if info.message_count == 0:
+        raise BagError(f"bag {path} holds no messages")
+    begin_ns = info.start_ns + round(start_offset * 1e9)
+    if begin_ns > info.end_ns:
+        raise ConfigError(
+            f"--start-offset {start_offset:g} s is beyond the bag's {info.duration_s:.3f} s"
+        )
+    schedule.begin_ns = begin_ns
+    plan, skipped = _play_plan(path, info, topics, remap or {}, clock_hz is not None, log)
+    summary = PlaySummary(path, skipped=skipped)
+    stop = stop if stop is not None else threading.Event()
+    lateness = LatenessHistogram()
+    with _ros(node_name, domain_id) as (node, executor):
+        outputs = {
+            topic: _Output(node.create_publisher(cls, out, qos), out)
+            for topic, (out, cls, qos) in plan.items()
+        }
+        summary.counts = {o.name: 0 for o in outputs.values()}
+        player = _Player(node, executor, schedule, clock_hz, info.end_ns, stop)
+        pending = _opened(path, plan.keys(), begin_ns)
+        started = time.monotonic()
+        schedule.restart(started + delay)
+        if start_paused:
+            schedule.pause(started)
+            log(f"teleop bag play: paused; call {node.get_fully_qualified_name()}/resume")
+        running = True
+        while running:
+            for topic, log_ns, data in pending:
+                if not player.wait_until(functools.partial(schedule.due, log_ns)):
+                    running = False
+                    break
+                output = outputs[topic]
+                now = time.monotonic()
+                output.publisher.publish(data)
+                lateness.add(schedule.sent(topic, log_ns, now))
+                summary.counts[output.name] += 1
+            else:
+                summary.passes += 1
+                running = loop and not stop.is_set()
+                if running:
+                    pending = _opened(path, plan.keys(), begin_ns)
+                    schedule.restart(time.monotonic())
+        for topic, output in outputs.items():  # the last reliable messages reach their readers
+            if plan[topic][2].reliability == ReliabilityPolicy.RELIABLE:
+                output.publisher.wait_for_all_acked(Duration(seconds=ACK_TIMEOUT_S))
+        summary.elapsed_s = time.monotonic() - started
+    summary.late_p50_s = lateness.quantile(0.5)
+    summary.late_p99_s = lateness.quantile(0.99)
+    summary.late_max_bin_s = lateness.quantile(1.0)
+    summary.reanchors = schedule.reanchors
+    return summary
