@@ -20,6 +20,26 @@ episode converges. By default (None) this happens for models whose regressor is 
 latched q_e, which moves with every episode; models that estimate q_e regress on the absolute
 position, their old rows stay valid, and a restart would only cost a transient while the
 nearly collinear first rows of an episode (q ≈ constant vs. the constant regressor) settle.
+
+Contact latch (`contact_latch`). "crossing" is the thesis' q_e: the position at the first sample
+above the threshold. f̂ must first rise to the threshold and lags the true force, so that
+position lies deeper than the surface by Δ ≈ (f_th − b q̇)/k + q̇/g_r, and the unmodelled offset
+k·Δ biases k̂ up by a few per cent (and b̂ with it). "refined" keeps the crossing as the
+detection event and the fallback, and corrects q_e once the data can tell where the surface is:
+a surface fit, an exponentially weighted RLS (λ = 0.999) of the affine law F = k q + b q̇ + c on
+the same (filter-matched) rows in absolute position, gives q_e* = −c/k, consistent across
+contacts. The 2-parameter fit cannot do this itself: along a near-constant approach speed the
+offset k·Δ and b q̇ are collinear, so θ̂ of a wrongly anchored episode carries the offset in b̂,
+and any touch depth computed from that θ̂ undoes the correction. At the first velocity reversal
+in contact at least `refine_after_s` after the rows began (loading and unloading rows make k,
+b and c separable), q_e moves to q_e* and the episode's estimation restarts (estimator from its
+θ̂ with P0, filter matching and settling anew) so rows of the old anchor are dropped; this
+repeats at later reversals until q_e moves by less than 5 µm. Once q_e* has been used, each
+new contact is placed at q_e* at once, unless the crossing lies implausibly far from it
+(q_c − q_e* outside [0, 2(f_th/k* + |q̇_c| τ) + 50 µm], τ = 1/g_r or 5 ms unmatched: the
+surface has moved), in which case the crossing stands until the surface fit has followed.
+With anchors that agree between contacts a new contact does not restart the covariance
+(`reset_on_contact` defaults to off). Models that estimate q_e themselves are not refined.
 """
 
 from __future__ import annotations
@@ -28,13 +48,28 @@ import math
 from collections.abc import Mapping
 
 from teleop_core.errors import ConfigError
-from teleop_core.estimation.contact_models import ContactModel, make_contact_model
+from teleop_core.estimation.contact_models import (
+    AffineSpringDamper,
+    ContactModel,
+    make_contact_model,
+)
 from teleop_core.estimation.detection import ContactDetector, ContactState
-from teleop_core.estimation.rls import Estimator, make_estimator
+from teleop_core.estimation.rls import Estimator, RecursiveLeastSquares, make_estimator
 from teleop_core.samples import EnvironmentEstimate, JointSample
 
 DEFAULT_ACCELERATION_CUTOFF_RAD_S = 2.0 * math.pi * 50.0
 """Bandwidth of the velocity-difference acceleration estimate (rad/s)."""
+
+CONTACT_LATCHES = ("crossing", "refined")
+"""Where q_e is placed: the thesis' threshold crossing, or the model-refined touch position."""
+
+SURFACE_FIT_FORGETTING = 0.999
+"""λ of the refined latch's affine surface fit."""
+_UNMATCHED_LAG_S = 5e-3
+"""Force lag assumed by the plausibility check of a refined latch without filter matching (s)."""
+_LATCH_TOLERANCE_M = 5e-6
+"""A refinement that would move q_e by less than this (10 encoder steps, k·5 µm = 0.03 N at
+6 kN/m) leaves q_e and the estimator as they are and ends the episode's refining."""
 
 
 def _rate(name: str, value: float) -> float:
@@ -56,6 +91,8 @@ class EnvironmentEstimator:
         reset_on_contact: bool | None = None,
         acceleration_cutoff_rad_s: float = DEFAULT_ACCELERATION_CUTOFF_RAD_S,
         settling_time_constants: float = 3.0,
+        contact_latch: str = "crossing",
+        refine_after_s: float = 0.02,
     ) -> None:
         if estimator.n_params != len(model.parameter_names):
             raise ConfigError(
@@ -68,9 +105,13 @@ class EnvironmentEstimator:
         self.force_lag_rad_s = (
             None if force_lag_rad_s is None else _rate("force_lag_rad_s", force_lag_rad_s)
         )
+        if contact_latch not in CONTACT_LATCHES:
+            raise ConfigError(
+                f"unknown contact_latch {contact_latch!r}; known: {', '.join(CONTACT_LATCHES)}"
+            )
         self.reset_on_contact = (
-            not model.estimates_contact_position if reset_on_contact is None
-            else bool(reset_on_contact)
+            not model.estimates_contact_position and contact_latch == "crossing"
+            if reset_on_contact is None else bool(reset_on_contact)
         )
         self.acceleration_cutoff_rad_s = _rate(
             "acceleration_cutoff_rad_s", acceleration_cutoff_rad_s
@@ -86,6 +127,24 @@ class EnvironmentEstimator:
             0.0 if self.force_lag_rad_s is None
             else float(settling_time_constants) / self.force_lag_rad_s
         )
+        if not (isinstance(refine_after_s, int | float) and math.isfinite(refine_after_s)
+                and refine_after_s >= 0.0):
+            raise ConfigError(f"refine_after_s must be finite and ≥ 0 s, got {refine_after_s!r}")
+        self.contact_latch = contact_latch
+        self.refine_after_s = float(refine_after_s)
+        self._refine = contact_latch == "refined" and not model.estimates_contact_position
+        self._trusted = False  # θ̂ has been refined once: it can place the next latch at once
+        self._refining = False
+        self._q_e = math.nan
+        self._latch = (math.nan, 0.0)  # q_c, q̇_c at the crossing
+        surface = AffineSpringDamper()
+        self._surface = RecursiveLeastSquares(
+            3, forgetting=SURFACE_FIT_FORGETTING, p0=surface.initial_covariance,
+        )
+        self._surface_f = (0.0, 0.0)  # filter-matched q, q̇ of the surface fit
+        self._rows_since = math.nan  # stamp of the first row since the last (re)start
+        self._restart = False
+        self._row: tuple[tuple[float, ...], float] | None = None
         self._settled_at = math.nan
         self._state: ContactState = detector.state
         self._stamp = math.nan
@@ -126,19 +185,28 @@ class EnvironmentEstimator:
 
     @property
     def contact_position(self) -> float:
-        """Contact position q_e to render from (m): the model's or the latched one; NaN before
-        the first contact."""
-        return self.model.contact_position(
-            self.estimator.theta_tuple, self._state.contact_position
-        )
+        """Contact position q_e to render from (m): the model's or the latched one (refined
+        with `contact_latch="refined"`); NaN before the first contact."""
+        return self.model.contact_position(self.estimator.theta_tuple, self._q_e)
+
+    @property
+    def row(self) -> tuple[tuple[float, ...], float] | None:
+        """(φ, y) fed to the estimator by the last `update`; None when it fed none."""
+        return self._row
 
     def update(self, sample: JointSample) -> None:
         """Take one `/slave/state` sample; updates θ̂ only while in contact."""
-        if not sample.is_finite():
+        self.step(sample[0], sample[1], sample[2], sample[3])
+
+    def step(self, stamp: float, position: float, velocity: float, force: float) -> None:
+        """`update` on plain values: stamp s, q m, q̇ m/s, f̂ N (for offline loops)."""
+        self._row = None
+        isfinite = math.isfinite
+        if not (isfinite(stamp) and isfinite(position) and isfinite(velocity)
+                and isfinite(force)):
             self._rejected += 1
             return
-        velocity = sample.velocity
-        dt = sample.stamp - self._stamp
+        dt = stamp - self._stamp
         if dt > 0.0:
             if dt != self._dt:
                 self._dt = dt
@@ -151,35 +219,96 @@ class EnvironmentEstimator:
         elif self._samples:  # duplicated or reordered stamp (the first sample has no dt)
             self._rejected += 1
             return
-        self._stamp = sample.stamp
+        reversal = velocity <= 0.0 < self._velocity
+        self._stamp = stamp
         self._velocity = velocity
         self._samples += 1
 
-        state = self._state = self.detector.update(sample.position, sample.effort)
+        state = self._state = self.detector.update(position, force)
         if not state.in_contact:
             return
         model = self.model
-        if state.new_contact and self.reset_on_contact:
-            self.estimator.reset(self.estimator.theta_tuple)
-        x = (
-            sample.position
-            if model.estimates_contact_position
-            else sample.position - state.contact_position
-        )
+        if state.new_contact:
+            self._new_episode(state.contact_position, velocity)
+        elif self._refining and reversal and stamp - self._rows_since >= self.refine_after_s:
+            self._refine_latch()
+        x = position if model.estimates_contact_position else position - self._q_e
         phi = model.regressor(x, velocity, self._acceleration)
+        q_s, v_s = position, velocity
         if self.force_lag_rad_s is not None:
-            if state.new_contact:
+            if self._restart:
                 self._phi_f = phi
-                self._settled_at = sample.stamp + self._settling_s
+                self._surface_f = (position, velocity)
+                self._settled_at = stamp + self._settling_s
             else:
                 alpha = self._lag_alpha
-                phi = self._phi_f = tuple(
-                    f + alpha * (p - f) for p, f in zip(phi, self._phi_f, strict=True)
-                )
-            if sample.stamp < self._settled_at:
+                old = self._phi_f
+                if len(phi) == 2:
+                    phi = (old[0] + alpha * (phi[0] - old[0]), old[1] + alpha * (phi[1] - old[1]))
+                else:
+                    phi = tuple(f + alpha * (p - f) for p, f in zip(phi, old, strict=True))
+                self._phi_f = phi
+                if self._refine:
+                    q_f, v_f = self._surface_f
+                    q_s = q_f + alpha * (position - q_f)
+                    v_s = v_f + alpha * (velocity - v_f)
+                    self._surface_f = (q_s, v_s)
+            self._restart = False
+            if stamp < self._settled_at:
                 return
-        self.estimator.update(phi, sample.effort)
+        self._restart = False
+        if math.isnan(self._rows_since):
+            self._rows_since = stamp
+        self.estimator.update(phi, force)
+        if self._refine:
+            self._surface.update((q_s, v_s, 1.0), force)
+        self._row = (phi, force)
         self._contact_samples += 1
+
+    def _new_episode(self, q_c: float, v_c: float) -> None:
+        """First in-contact sample: latch q_e (at the fitted surface once trusted), restart."""
+        self._q_e = q_c
+        if self._refine:
+            self._latch = (q_c, v_c)
+            if self._trusted:
+                surface = self._fitted_surface()
+                if surface is not None:
+                    self._q_e = surface
+            self._refining = True
+        if self.reset_on_contact:
+            self.estimator.reset(self.estimator.theta_tuple)
+        self._begin_rows()
+
+    def _refine_latch(self) -> None:
+        """Move q_e to the fitted surface and restart the episode's estimation from there."""
+        surface = self._fitted_surface()
+        if surface is None:
+            return
+        self._trusted = True
+        if abs(surface - self._q_e) <= _LATCH_TOLERANCE_M:
+            self._refining = False
+            return
+        self._q_e = surface
+        self.estimator.reset(self.estimator.theta_tuple)
+        self._begin_rows()
+
+    def _fitted_surface(self) -> float | None:
+        """q_e* = −c/k of the surface fit, if plausible for the last crossing (module doc)."""
+        k, _, c = self._surface.theta_tuple
+        if not k > 0.0:
+            return None
+        q_e = -c / k
+        q_c, v_c = self._latch
+        lag = (_UNMATCHED_LAG_S if self.force_lag_rad_s is None
+               else 1.0 / self.force_lag_rad_s)
+        depth = q_c - q_e
+        limit = 2.0 * (self.detector.threshold_n / k + abs(v_c) * lag) + 50e-6
+        return q_e if 0.0 <= depth <= limit else None
+
+    def _begin_rows(self) -> None:
+        """Rows restart: filter matching from the next φ, settling, refinement timer."""
+        self._restart = True
+        self._rows_since = math.nan
 
     def predicted_force(self, sample: JointSample) -> float:
         """Rendered force F(θ̂, φ) (N) at the sample's position and velocity, unilateral.
@@ -187,7 +316,7 @@ class EnvironmentEstimator:
         Uses the acceleration estimate of the last `update`; 0 before any contact.
         """
         theta = self.estimator.theta_tuple
-        q_e = self.model.contact_position(theta, self._state.contact_position)
+        q_e = self.model.contact_position(theta, self._q_e)
         if not math.isfinite(q_e):
             return 0.0
         return self.model.force(
@@ -203,7 +332,7 @@ class EnvironmentEstimator:
             stamp=stamp,
             model=self.model.name,
             parameters=self.model.parameters(theta),
-            contact_position=self.model.contact_position(theta, self._state.contact_position),
+            contact_position=self.model.contact_position(theta, self._q_e),
             in_contact=self._state.in_contact,
             uncertainty=dict(zip(names, sigma, strict=True)),
         )
@@ -223,6 +352,8 @@ def make_environment_estimator(
     reset_on_contact: bool | None = None,
     acceleration_cutoff_rad_s: float = DEFAULT_ACCELERATION_CUTOFF_RAD_S,
     settling_time_constants: float = 3.0,
+    contact_latch: str = "crossing",
+    refine_after_s: float = 0.02,
     model_options: Mapping[str, float] | None = None,
 ) -> EnvironmentEstimator:
     """Build a complete estimator from names and options; bad values raise ConfigError.
@@ -231,7 +362,8 @@ def make_environment_estimator(
     averaged_rls (default 10) and sliding_window_rls (default 500); None means the estimator's
     default. `p0` (scalar P0 diagonal) defaults to the model's `initial_covariance`.
     `force_lag_rad_s` is the RFOB bandwidth g_r for filter matching (None: off), with
-    `settling_time_constants` as in `EnvironmentEstimator`.
+    `settling_time_constants`, `contact_latch` ("crossing" or "refined") and `refine_after_s`
+    as in `EnvironmentEstimator`.
     """
     contact_model = make_contact_model(model, **dict(model_options or {}))
     options: dict[str, object] = {
@@ -252,4 +384,6 @@ def make_environment_estimator(
         reset_on_contact=reset_on_contact,
         acceleration_cutoff_rad_s=acceleration_cutoff_rad_s,
         settling_time_constants=settling_time_constants,
+        contact_latch=contact_latch,
+        refine_after_s=refine_after_s,
     )
