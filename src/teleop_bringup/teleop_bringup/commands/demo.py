@@ -1,0 +1,287 @@
+"""`teleop demo [--out DIR] [--duration S]`: the live graph in simulation, recorded and measured.
+
+Runs the `default` graph config (thesis 6.2.5-2: 300 ms each way, local force feedback, medium
+sponge, 1 kHz) for `--duration` seconds of scenario time, records a rosbag2 MCAP bag of its
+topics, then computes the metrics of `teleop experiment` from the recorded topics (the same
+definitions: `experiment.metrics.compute_metrics` on signals rebuilt from the bag) and draws
+the same figure. The offline closed loop of the same scenario runs next to it, so the two
+columns show whether live and offline behave alike.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import signal
+import sys
+from collections.abc import Iterable, Mapping, Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    import numpy as np
+    from teleop_core.samples import JointSample
+
+    from teleop_bringup.experiment.runner import Recording, Setup
+
+CONFIG = "default"
+SCENARIO = "thesis-6.2.5-2"
+"""The offline scenario the default config mirrors (the metrics' timeline comes from it)."""
+JOINT_TOPICS = (
+    "/master/device/state", "/master/device/command", "/master/slave_prediction",
+    "/slave/state", "/slave/device/command",
+)
+"""The 1 kHz streams the metrics and the figure need: on two cores the recorder keeps up with
+these, not with every topic. The slave's position and velocity come from /slave/state (the
+device sample the controller used); the master's RFOB force f_m is not recorded (no metric or
+figure uses it: NaN)."""
+WRENCH_TOPICS = ("/master/sim/operator_force", "/slave/sim/environment_force")
+ENVIRONMENT_TOPIC = "/slave/environment"
+RECORD_TOPICS = (*JOINT_TOPICS, *WRENCH_TOPICS, ENVIRONMENT_TOPIC, "/master/remote/environment",
+                 "/channel/statistics", "/diagnostics")
+SCENARIO_KEYS = {
+    "/master/sim": ("amplitude", "frequency", "motion_start", "reference", "seed"),
+    "/slave/sim": ("material", "contact_position", "contact_start"),
+}
+"""Sim parameters of the config that the offline scenario takes over (same names)."""
+TAIL_S = 0.5
+"""Extra run time after the scenario span, so that its last samples are in (s)."""
+EXIT_NODE_FAILED = 1
+EXIT_INCOMPLETE = 3
+"""Status when the recording misses so many samples that its metrics mean nothing."""
+MIN_RECORDED = 0.9
+"""Smallest fraction of the device periods a recorded topic must hold."""
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Arguments of `teleop demo`."""
+    parser.add_argument("--out", type=Path, default=Path("out/demo"),
+                        help="output folder: bag/, metrics.json, responses.png "
+                             "(default: out/demo)")
+    parser.add_argument("--duration", type=float, default=12.0, metavar="S",
+                        help="scenario seconds to run (default 12)")
+    parser.add_argument("--domain-id", type=int, default=None, metavar="N",
+                        help="ROS_DOMAIN_ID (default: $ROS_DOMAIN_ID, else 42)")
+    parser.add_argument("--no-bag", action="store_true",
+                        help="do not record a bag: measure the topics the probe observed")
+    parser.add_argument("--no-figures", action="store_true", help="do not draw the figure")
+    parser.add_argument("--json", action="store_true", help="print the metrics as JSON")
+    parser.set_defaults(run=run)
+
+
+def scenario_values(params_files: Sequence[Path], duration: float, rate_hz: float
+                    ) -> dict[str, Any]:
+    """The offline scenario's settings that match the config's sim parameters."""
+    import yaml
+
+    from teleop_bringup.experiment.scenarios import scenario
+
+    assignments = [f"duration={duration!r}", f"control_rate_hz={rate_hz!r}"]
+    for path in params_files:
+        doc = yaml.safe_load(path.read_text(encoding="utf-8")) or {}
+        for node, keys in SCENARIO_KEYS.items():
+            params = (doc.get(node) or {}).get("ros__parameters", {})
+            assignments += [f"{k}={params[k]}" for k in keys if k in params]
+    return scenario(SCENARIO).resolve(assignments)
+
+
+def _columns(samples: Iterable[JointSample], epoch: float) -> dict[str, np.ndarray]:
+    import numpy as np
+
+    rows = np.array([(s.stamp, s.position, s.velocity, s.effort, s.echo_stamp) for s in samples],
+                    dtype=float).reshape(-1, 5)
+    rows = rows[np.argsort(rows[:, 0], kind="stable")]
+    return {"t": rows[:, 0] - epoch, "position": rows[:, 1], "velocity": rows[:, 2],
+            "effort": rows[:, 3], "echo": rows[:, 4] - epoch}
+
+
+def _resample(t_src: np.ndarray, values: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """`values` at times `t`: linear between finite samples, NaN where the nearest is NaN."""
+    import numpy as np
+
+    finite = np.isfinite(values)
+    if t_src.size == 0 or not finite.any():
+        return np.full(t.shape, math.nan)
+    out: np.ndarray = np.asarray(np.interp(t, t_src[finite], values[finite]), dtype=float)
+    right = np.clip(np.searchsorted(t_src, t), 0, t_src.size - 1)
+    left = np.maximum(right - 1, 0)
+    nearest = np.where(np.abs(t_src[left] - t) <= np.abs(t_src[right] - t), left, right)
+    out[~finite[nearest]] = math.nan
+    return out
+
+
+def live_recording(
+    joint: Mapping[str, Sequence[JointSample]],
+    wrench: Mapping[str, Sequence[tuple[float, float]]],
+    epoch: float,
+    setup: Setup,
+    wall_seconds: float,
+) -> Recording:
+    """The signals of `experiment.runner.SIGNALS` rebuilt from the live topics.
+
+    Every topic is resampled onto the offline grid t = k·dt of scenario time (stamp − epoch),
+    so the offline metrics and figures apply unchanged: master and slave stamps come from two
+    device clocks whose periods need not line up.
+    """
+    import numpy as np
+
+    from teleop_bringup.experiment.runner import SIGNALS, Recording
+
+    t = np.arange(round(setup.duration_s / setup.dt)) * setup.dt
+    cols = {topic: _columns(samples, epoch) for topic, samples in joint.items()}
+
+    def at(topic: str, field: str) -> np.ndarray:
+        c = cols[topic]
+        return _resample(c["t"], c[field], t)
+
+    def force(topic: str) -> np.ndarray:
+        rows = np.array(sorted(wrench[topic]), dtype=float).reshape(-1, 2)
+        return _resample(rows[:, 0] - epoch, rows[:, 1], t)
+
+    prediction = at("/master/slave_prediction", "position")
+    echo = at("/slave/state", "echo")
+    signals = {
+        "t": t,
+        "q_m": at("/master/device/state", "position"),
+        "v_m": at("/master/device/state", "velocity"),
+        "f_m": np.full(t.shape, math.nan),
+        "u_m": at("/master/device/command", "effort"),
+        "f_operator": force("/master/sim/operator_force"),
+        "q_s": at("/slave/state", "position"),
+        "v_s": at("/slave/state", "velocity"),
+        "f_s": at("/slave/state", "effort"),
+        "u_s": at("/slave/device/command", "effort"),
+        "f_environment": force("/slave/sim/environment_force"),
+        "echo": echo,
+        "q_s_hat": prediction,
+        "v_s_hat": at("/master/slave_prediction", "velocity"),
+        "f_s_hat": at("/master/slave_prediction", "effort"),
+        "master_safe": np.isnan(prediction).astype(float),
+        "slave_safe": np.isnan(echo).astype(float),
+    }
+    assert set(signals) == set(SIGNALS)
+    return Recording(setup, signals, [], wall_seconds)
+
+
+def _from_bag(bag: Path) -> tuple[dict[str, list[JointSample]],
+                                  dict[str, list[tuple[float, float]]]]:
+    from teleop_core.bag import iter_joint_samples, iter_wrench
+
+    joint = {topic: list(iter_joint_samples(bag, topic)) for topic in JOINT_TOPICS}
+    wrench = {topic: list(iter_wrench(bag, topic)) for topic in WRENCH_TOPICS}
+    return joint, wrench
+
+
+def _terminate(signum: int, frame: object) -> None:
+    raise KeyboardInterrupt
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the live graph, then measure it; status 1 when a node failed."""
+    import time
+
+    from teleop_core.errors import ConfigError
+
+    from teleop_bringup.experiment import export
+    from teleop_bringup.experiment.metrics import compute_metrics
+    from teleop_bringup.experiment.runner import run as run_offline
+    from teleop_bringup.experiment.scenarios import build_teleoperation
+    from teleop_bringup.graph import Graph, NodeFailedError, load_config, observe, watch
+
+    if not (math.isfinite(args.duration) and 1.0 <= args.duration <= 600.0):
+        raise ConfigError(f"--duration {args.duration:g}: must be in [1, 600] s")
+    export.check_output(args.out)
+    config = load_config(CONFIG)
+    values = scenario_values(config.params, args.duration, 1000.0)
+    setup = build_teleoperation(SCENARIO, values)
+    bag = None if args.no_bag else args.out / export.BAG_DIR
+    if bag is not None and bag.exists():
+        raise ConfigError(f"{bag} exists: remove it or choose another --out")
+    args.out.mkdir(parents=True, exist_ok=True)
+    signal.signal(signal.SIGTERM, _terminate)
+    graph = Graph(config, domain_id=args.domain_id, run_dir=args.out / "logs", record=bag,
+                  record_topics=RECORD_TOPICS)
+    print(f"teleop demo: starting the {config.name} graph ({config.description})", flush=True)
+    for note in graph.notes:
+        print(f"teleop demo: note: {note}", file=sys.stderr)
+    try:
+        with graph:
+            took = graph.wait_connected()
+            statuses = watch(graph)
+            obs = observe(graph, JOINT_TOPICS, WRENCH_TOPICS) if bag is None else None
+            epoch = graph.start_scenario()
+            print(f"teleop demo: connected in {took:.1f} s; running {args.duration:g} s",
+                  flush=True)
+            start = time.monotonic()
+            end = epoch + args.duration + TAIL_S
+            graph.spin_until(lambda: graph.now() >= end, args.duration + 30.0,
+                             "the end of the scenario")
+            wall = time.monotonic() - start
+    except NodeFailedError as exc:
+        print(f"teleop demo: node failed: {exc}", file=sys.stderr)
+        print(f"teleop demo: logs in {graph.run_dir}", file=sys.stderr)
+        return EXIT_NODE_FAILED
+    if bag is not None:
+        joint, wrench = _from_bag(bag)
+    else:
+        assert obs is not None
+        joint, wrench = obs.joint, obs.wrench
+    rec = live_recording(joint, wrench, epoch, setup, wall)
+    metrics = compute_metrics(rec)
+    metrics["scenario"] = f"{SCENARIO} live ({config.name} graph)"
+    coverage = recorded_fraction(joint, wrench, epoch, setup)
+    metrics["recorded_fraction"] = min(coverage.values())
+    offline = compute_metrics(run_offline(build_teleoperation(SCENARIO, values)))
+    written = export.write_outputs(rec, metrics, args.out, bag_rate_hz=None,
+                                   figures=not args.no_figures)
+    timing = {name: statuses.get(name, {}) for name in sorted(statuses)}
+    (args.out / "status.json").write_text(json.dumps(timing, indent=2) + "\n", encoding="utf-8")
+    if args.json:
+        print(json.dumps(export.json_safe({"live": metrics, "offline": offline,
+                                           "status": timing}), indent=2))
+    else:
+        print(_side_by_side(metrics, offline))
+        for name in ("channel/forward", "channel/backward"):
+            s = statuses.get(name, {})
+            if s:
+                print(f"  {name}: delay p50 {float(s['delay_p50_s']) * 1e3:.2f} ms, delay error "
+                      f"p99 {float(s['delay_error_p99_s']) * 1e3:.2f} ms, lost {s['lost']}")
+        for path in [*written, args.out / "status.json", *([bag] if bag else [])]:
+            print(f"  wrote {path}")
+    if metrics["recorded_fraction"] < MIN_RECORDED:
+        worst = min(coverage, key=coverage.__getitem__)
+        print(f"teleop demo: only {100 * coverage[worst]:.1f} % of the device periods of "
+              f"{worst} were recorded: the live metrics are not meaningful (the machine was "
+              "too busy for the recorder; see docs/nodes.md)", file=sys.stderr)
+        return EXIT_INCOMPLETE
+    return 0
+
+
+def recorded_fraction(
+    joint: Mapping[str, Sequence[JointSample]],
+    wrench: Mapping[str, Sequence[tuple[float, float]]],
+    epoch: float,
+    setup: Setup,
+) -> dict[str, float]:
+    """Per topic, the fraction of the scenario's device periods with a recorded sample."""
+    periods = round(setup.duration_s / setup.dt)
+    out = {}
+    for topic, stamps in [*((t, [s.stamp for s in v]) for t, v in joint.items()),
+                          *((t, [s for s, _ in v]) for t, v in wrench.items())]:
+        ticks = {round((stamp - epoch) / setup.dt) for stamp in stamps}
+        out[topic] = len({k for k in ticks if 0 <= k < periods}) / periods
+    return out
+
+
+def _side_by_side(live: Mapping[str, Any], offline: Mapping[str, Any]) -> str:
+    lines = [f"{'metric':32s} {'live':>12s} {'offline':>12s}"]
+    for key, value in live.items():
+        if key in ("scenario", "wall_seconds", "realtime_factor", "sim_seconds"):
+            continue
+        lines.append(f"{key:32s} {_fmt(value):>12s} {_fmt(offline.get(key)):>12s}")
+    return "\n".join(lines)
+
+
+def _fmt(value: object) -> str:
+    return f"{value:.4g}" if isinstance(value, float) else str(value)

@@ -1,0 +1,344 @@
+"""`teleop_sim_node`: one simulated site (motor + operator or environment) as a device node.
+
+Publishes `device/state` (position m, velocity m/s, effort = applied force N) every device
+period and the ground truth (`/master/sim/operator_force` or `/slave/sim/environment_force`,
+WrenchStamped force.x in DESIGN's sign); subscribes `device/command` (effort = force command,
+N). The plant integrates at `sim_rate_hz` inside; the command is held between periods (zero-
+order hold) and replaced by zero force when none came for `command_timeout` (the device's
+safe state). Non-finite or out-of-order commands are dropped and counted.
+
+Time (docs/nodes.md): in real time the node paces itself on the monotonic clock and stamps
+samples with the ROS time of its start plus k periods; with `publish_clock` it publishes
+`/clock` and advances simulated time by one period per tick at `time_scale` × real time; with
+`use_sim_time` (and no `publish_clock`) it steps on `/clock`, one period per 1/rate_hz of
+clock advance, so two simulated sites stay in lockstep.
+The scripted load (operator motion, environment schedule) runs on scenario time
+t = stamp − `epoch`; `epoch` 0 means the node's own start. The graph harness sets a common
+epoch on both sites once the graph is connected.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+from collections.abc import Mapping, Sequence
+
+import numpy as np
+from geometry_msgs.msg import WrenchStamped
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from teleop_core.contract import CLOCK_QOS, CONTROL_QOS, EVENT_QOS, from_time, to_time
+from teleop_core.device import LM2070
+from teleop_core.node_runtime import (
+    Diagnostics,
+    EvaluationPublisher,
+    Param,
+    Parameters,
+    TransitionLog,
+    Value,
+    Wake,
+    decode_or_nan,
+    encode_joint_state,
+    encode_wrench,
+    now_s,
+    run,
+)
+
+from teleop_core import topics
+from teleop_sim.environments import (
+    MATERIALS,
+    Environment,
+    FreeSpace,
+    ScheduledEnvironment,
+    material,
+)
+from teleop_sim.operators import (
+    Delayed,
+    ImpedanceOperator,
+    Load,
+    RandomReference,
+    Reference,
+    Sinusoid,
+    Steps,
+)
+from teleop_sim.plant import LinearMotor
+from teleop_sim.site import SimulatedDevice
+
+NODE_NAME = "teleop_sim_node"
+ROLES = ("master", "slave")
+REFERENCES = ("cosine", "steps", "random")
+LOAD = "the load is built at start-up"
+
+PARAMETERS: list[Param] = [
+    Param("role", "master", "which site: master (operator) or slave (environment)",
+          choices=ROLES, read_only=True, reason="fixes the topics and the load"),
+    Param("rate_hz", 1000.0, "device period rate: device/state messages per second (Hz)",
+          10.0, 5000.0, read_only=True, reason="the controllers are discretised for it"),
+    Param("sim_rate_hz", 5000.0, "plant integration rate (Hz); rate_hz must divide it",
+          100.0, 50000.0, read_only=True, reason="the plant is discretised for it"),
+    Param("seed", 1, "seed of the device noise and random reference (the streams of "
+          "`teleop experiment`)",
+          0, 2**31 - 1, read_only=True, reason="noise streams are drawn at start-up"),
+    Param("force_noise", 0.02, "std of the actuator force ripple (N)", 0.0, 10.0,
+          read_only=True, reason="the plant is built at start-up"),
+    Param("initial_position", 0.0, "initial position (m)", -0.04, 0.04, read_only=True,
+          reason="the plant is built at start-up"),
+    Param("command_timeout", 0.05, "zero force when no command came for this long (s)",
+          0.001, 10.0),
+    Param("publish_clock", False, "publish /clock and run on simulated time", read_only=True,
+          reason="the time base cannot change while running"),
+    Param("time_scale", 1.0, "simulated seconds per real second with publish_clock", 0.01,
+          100.0),
+    Param("epoch", 0.0, "ROS time (s) of scenario time 0; 0: the node's start", 0.0),
+    Param("joint", "", "joint name in the messages ('' = the role)", read_only=True,
+          reason="names the messages"),
+    Param("reference", "cosine", "master: operator reference: A(1-cos), repeated steps 0→2A, "
+          "or band-limited random around A", choices=REFERENCES, read_only=True, reason=LOAD),
+    Param("amplitude", 0.01, "master: operator reference amplitude A (m)", 0.0, 0.02,
+          read_only=True, reason=LOAD),
+    Param("frequency", 0.5, "master: operator reference frequency (Hz)", 0.01, 10.0,
+          read_only=True, reason=LOAD),
+    Param("reference_duration", 12.0, "master: span of the steps and random references (s)",
+          0.1, 3600.0, read_only=True, reason=LOAD),
+    Param("motion_start", 1.0, "master: scenario time the operator starts to move (s)",
+          0.0, 600.0, read_only=True, reason=LOAD),
+    Param("operator.stiffness", 400.0, "master: hand stiffness K_h (N/m)", 0.0, 1e5,
+          read_only=True, reason=LOAD),
+    Param("operator.damping", 20.0, "master: hand damping B_h (N s/m)", 0.0, 1e4,
+          read_only=True, reason=LOAD),
+    Param("operator.max_force", 20.0, "master: hand force bound (N)", 0.1, 1e3,
+          read_only=True, reason=LOAD),
+    Param("material", "medium_sponge", "slave: environment material from contact_start",
+          choices=tuple(MATERIALS), read_only=True, reason=LOAD),
+    Param("contact_position", 0.015, "slave: environment surface q_e (m)", -0.04, 0.04,
+          read_only=True, reason=LOAD),
+    Param("contact_start", 0.0, "slave: scenario time the environment appears (s)", 0.0,
+          600.0, read_only=True, reason=LOAD),
+    Param("hard_material", "", "slave: material replacing `material` at hard_start ('' none)",
+          choices=("", *MATERIALS), read_only=True, reason=LOAD),
+    Param("hard_start", 6.0, "slave: scenario time hard_material replaces material (s)", 0.0,
+          600.0, read_only=True, reason=LOAD),
+]
+
+
+def _validate(values: Mapping[str, Value]) -> str | None:
+    ratio = float(values["sim_rate_hz"]) / float(values["rate_hz"])  # type: ignore[arg-type]
+    if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
+        return (f"rate_hz = {values['rate_hz']} must divide sim_rate_hz = "
+                f"{values['sim_rate_hz']}")
+    hard = values["hard_material"]
+    if hard and float(values["hard_start"]) <= float(values["contact_start"]):  # type: ignore[arg-type]
+        return "hard_start must come after contact_start"
+    return None
+
+
+class _ScenarioClock:
+    """Shifts the time a load sees from motor time to scenario time (stamp − epoch)."""
+
+    __slots__ = ("inner", "offset")
+
+    def __init__(self, inner: Load) -> None:
+        self.inner = inner
+        self.offset = 0.0
+
+    def force(self, t: float, position: float, velocity: float) -> float:
+        """The inner load's force at scenario time t + offset."""
+        return self.inner.force(t + self.offset, position, velocity)
+
+
+def _environment(p: Parameters) -> Environment:
+    q_e = p.get_float("contact_position")
+    start = p.get_float("contact_start")
+    segments: list[tuple[float, Environment]] = [(start, material(p.get_str("material"), q_e))]
+    if start > 0.0:
+        segments.insert(0, (0.0, FreeSpace()))
+    if p.get_str("hard_material"):
+        segments.append((p.get_float("hard_start"), material(p.get_str("hard_material"), q_e)))
+    return ScheduledEnvironment(segments)
+
+
+def _reference(p: Parameters, rng: np.random.Generator) -> Reference:
+    """The operator's intended motion from rest at 0, as `teleop experiment` builds it."""
+    amplitude, frequency = p.get_float("amplitude"), p.get_float("frequency")
+    duration = p.get_float("reference_duration")
+    kind = p.get_str("reference")
+    if kind == "cosine":
+        return Sinusoid(amplitude, frequency, offset=amplitude, phase=-0.5 * math.pi)
+    if kind == "steps":
+        period = 1.0 / frequency
+        count = math.ceil(duration * frequency) + 1
+        levels = [(k * period + half, 2.0 * amplitude * (1 - i))
+                  for k in range(count) for i, half in enumerate((0.0, 0.5 * period))]
+        return Steps(levels, rise_time=min(0.2, 0.25 * period))
+    return RandomReference(amplitude, frequency, duration, rng, offset=amplitude)
+
+
+def _operator(p: Parameters, rng: np.random.Generator) -> Load:
+    return ImpedanceOperator(
+        Delayed(_reference(p, rng), p.get_float("motion_start")),
+        stiffness=p.get_float("operator.stiffness"),
+        damping=p.get_float("operator.damping"),
+        max_force=p.get_float("operator.max_force"),
+    )
+
+
+class SimNode(Node):
+    """A simulated device site: the plant, its load and the device topics."""
+
+    def __init__(self) -> None:
+        super().__init__(NODE_NAME)
+        self.params = p = Parameters(self, PARAMETERS, validate=_validate, apply=self._apply)
+        self.role = p.get_str("role")
+        self.joint = p.get_str("joint") or self.role
+        self.dt = 1.0 / p.get_float("rate_hz")
+        rngs = [np.random.default_rng(s) for s in np.random.SeedSequence(p.get_int("seed"))
+                .spawn(6)]
+        master = self.role == "master"
+        self.load = _ScenarioClock(_operator(p, rngs[4]) if master else _environment(p))
+        motor = LinearMotor(
+            LM2070, rate_hz=p.get_float("sim_rate_hz"), rng=rngs[0 if master else 1],
+            force_noise_n=p.get_float("force_noise"),
+            initial_position_m=p.get_float("initial_position"),
+        )
+        self.device = SimulatedDevice(motor, self.load)
+        self.publish_clock = p.get_bool("publish_clock")
+        self.stepped = not self.publish_clock and bool(
+            self.get_parameter("use_sim_time").value
+        )
+        self._state_pub = self.create_publisher(
+            JointState, topics.MASTER_DEVICE_STATE if master else topics.SLAVE_DEVICE_STATE,
+            CONTROL_QOS,
+        )
+        self._truth_pub = EvaluationPublisher(self.create_publisher(
+            WrenchStamped,
+            topics.MASTER_SIM_OPERATOR_FORCE if master else topics.SLAVE_SIM_ENVIRONMENT_FORCE,
+            EVENT_QOS,
+        ))
+        self._clock_pub = (
+            self.create_publisher(Clock, topics.CLOCK, CLOCK_QOS) if self.publish_clock else None
+        )
+        self.create_subscription(
+            JointState, topics.MASTER_DEVICE_COMMAND if master else topics.SLAVE_DEVICE_COMMAND,
+            self._on_command, CONTROL_QOS, raw=True,
+        )
+        if self.stepped:
+            self.create_subscription(Clock, topics.CLOCK, self._on_clock, CLOCK_QOS)
+        self.k = 0
+        self.base: float | None = None
+        self.command = 0.0
+        self.command_stamp = -math.inf
+        self.command_arrival = -math.inf
+        self.commands = 0
+        self.dropped_nonfinite = 0
+        self.dropped_out_of_order = 0
+        self.overruns = 0
+        self.samples = 0
+        self._timeout = p.get_float("command_timeout")
+        self._epoch = p.get_float("epoch")
+        self._wall_period = self.dt / p.get_float("time_scale")
+        self._next_wall = math.nan
+        self._safe_log = TransitionLog(self, f"{self.role} device")
+        Diagnostics(self, f"{self.get_fully_qualified_name()}", self.counters)
+
+    def _apply(self, changed: Mapping[str, Value]) -> None:
+        if "command_timeout" in changed:
+            self._timeout = self.params.get_float("command_timeout")
+        if "time_scale" in changed:
+            self._wall_period = self.dt / self.params.get_float("time_scale")
+        if "epoch" in changed:
+            self._epoch = self.params.get_float("epoch")
+            self._update_offset()
+
+    def _update_offset(self) -> None:
+        if self.base is not None:
+            self.load.offset = self.base - self._epoch if self._epoch > 0.0 else 0.0
+
+    def counters(self) -> dict[str, float | int | str | bool]:
+        """What /diagnostics reports."""
+        return {
+            "samples": self.samples, "overruns": self.overruns, "commands": self.commands,
+            "dropped_nonfinite": self.dropped_nonfinite,
+            "dropped_out_of_order": self.dropped_out_of_order,
+            "zero_force": bool(self._safe_log.safe), "stamp": self.stamp,
+        }
+
+    @property
+    def stamp(self) -> float:
+        """Stamp of the current device period (s); NaN before the first."""
+        return math.nan if self.base is None else self.base + self.k * self.dt
+
+    def _on_command(self, data: bytes) -> None:
+        command = decode_or_nan(data)
+        if not (math.isfinite(command.effort) and math.isfinite(command.stamp)):
+            self.dropped_nonfinite += 1
+            return
+        if command.stamp < self.command_stamp:
+            self.dropped_out_of_order += 1
+            return
+        self.command = command.effort
+        self.command_stamp = command.stamp
+        self.command_arrival = self.stamp
+        self.commands += 1
+
+    def _start(self, base: float) -> None:
+        self.base = base
+        self._update_offset()
+
+    def _tick(self, periods: int) -> None:
+        """Advance `periods` device periods under the held command, publish the new state."""
+        assert self.base is not None
+        fresh = self.stamp - self.command_arrival <= self._timeout
+        self._safe_log.update(not fresh, f": no command for {self._timeout:g} s, zero force")
+        reading = self.device.advance(self.command if fresh else 0.0, periods * self.dt)
+        self.k += periods
+        self.overruns += periods - 1
+        self.samples += 1
+        stamp = self.base + self.k * self.dt
+        if self._clock_pub is not None:
+            clock = Clock()
+            clock.clock = to_time(stamp)
+            self._clock_pub.publish(clock)
+        self._state_pub.publish(
+            encode_joint_state(reading.sample._replace(stamp=stamp), self.joint))
+        if self._truth_pub.wanted:
+            self._truth_pub.publish(encode_wrench(stamp, reading.external_force_n, self.joint))
+
+    def _on_clock(self, msg: Clock) -> None:
+        t = from_time(msg.clock)
+        if self.base is None:
+            self._start(t)
+            return
+        periods = round((t - self.stamp) / self.dt)
+        if periods >= 1:
+            self._tick(periods)
+
+    def wake(self) -> float:
+        """Paced modes: run the periods that are due; the time to the next one (s)."""
+        if self.stepped:
+            return 0.1
+        wall = time.perf_counter()
+        if self.base is None:
+            self._start(0.0 if self.publish_clock else now_s(self))
+            self._next_wall = wall + self._wall_period
+            return self._wall_period
+        if wall >= self._next_wall:
+            periods = 1 + int((wall - self._next_wall) / self._wall_period)
+            self._tick(periods)
+            self._next_wall += periods * self._wall_period
+        return self._next_wall - time.perf_counter()
+
+
+def _build() -> tuple[Node, Wake | None]:
+    node = SimNode()
+    return node, node.wake
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Console script `teleop_sim_node`."""
+    return run(NODE_NAME, _build, argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

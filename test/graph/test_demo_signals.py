@@ -1,0 +1,93 @@
+"""`teleop demo` rebuilds the offline signals from the live topics: same metrics, same data."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from teleop_bringup.commands.demo import (
+    JOINT_TOPICS,
+    WRENCH_TOPICS,
+    live_recording,
+    recorded_fraction,
+    scenario_values,
+)
+from teleop_bringup.experiment.metrics import compute_metrics
+from teleop_bringup.experiment.runner import Recording, run
+from teleop_bringup.experiment.scenarios import build_teleoperation
+from teleop_bringup.graph import load_config
+from teleop_core.samples import JointSample
+
+EPOCH = 1.7e9
+"""Wall-clock-like stamps: the live graph stamps with ROS system time."""
+SCENARIO = "thesis-6.2.5-2"
+
+
+def _topics(rec: Recording, keep: np.ndarray) -> tuple[dict[str, list[JointSample]],
+                                                        dict[str, list[tuple[float, float]]]]:
+    """The live topics the graph would have published for an offline run (rows `keep`)."""
+    s = {k: v[keep] for k, v in rec.signals.items()}
+    stamps = EPOCH + s["t"]
+    nan = math.nan
+    rows = {
+        "/master/device/state": zip(stamps, s["q_m"], s["v_m"], s["u_m"], [nan] * len(stamps),
+                                    strict=True),
+        "/master/device/command": ((t, nan, nan, u, nan)
+                                   for t, u in zip(stamps, s["u_m"], strict=True)),
+        "/master/slave_prediction": zip(stamps, s["q_s_hat"], s["v_s_hat"], s["f_s_hat"],
+                                        [nan] * len(stamps), strict=True),
+        "/slave/state": zip(stamps, s["q_s"], s["v_s"], s["f_s"], EPOCH + s["echo"], strict=True),
+        "/slave/device/command": ((t, nan, nan, u, nan)
+                                  for t, u in zip(stamps, s["u_s"], strict=True)),
+    }
+    joint = {topic: [JointSample(*map(float, row)) for row in rows[topic]]
+             for topic in JOINT_TOPICS}
+    wrench = {
+        "/master/sim/operator_force": list(zip(stamps.tolist(), s["f_operator"].tolist(),
+                                                strict=True)),
+        "/slave/sim/environment_force": list(zip(stamps.tolist(),
+                                                 s["f_environment"].tolist(), strict=True)),
+    }
+    assert set(wrench) == set(WRENCH_TOPICS)
+    return joint, wrench
+
+
+@pytest.fixture(scope="module")
+def offline() -> tuple[Recording, dict[str, object]]:
+    values = scenario_values(load_config("default").params, 4.0, 1000.0)
+    return run(build_teleoperation(SCENARIO, values)), values
+
+
+def test_complete_topics_give_the_offline_metrics(
+    offline: tuple[Recording, dict[str, object]],
+) -> None:
+    rec, values = offline
+    joint, wrench = _topics(rec, np.ones(rec["t"].shape, dtype=bool))
+    live = live_recording(joint, wrench, EPOCH, build_teleoperation(SCENARIO, values), 4.0)
+    got, want = compute_metrics(live), compute_metrics(rec)
+    for key in ("position_rmse_m", "force_transparency_rmse_n", "peak_contact_force_n",
+                "max_abs_command_n", "samples_contact"):
+        # Stamps near 1.7e9 s resolve 0.24 µs: the resampled grid is off by that much.
+        assert got[key] == pytest.approx(want[key], rel=1e-3, abs=1e-9), key
+    assert got["stable"] == want["stable"]
+    assert recorded_fraction(joint, wrench, EPOCH, live.setup) == dict.fromkeys(
+        [*JOINT_TOPICS, *WRENCH_TOPICS], 1.0)
+
+
+def test_missing_samples_are_interpolated_and_counted(
+    offline: tuple[Recording, dict[str, object]],
+) -> None:
+    rec, values = offline
+    keep = np.ones(rec["t"].shape, dtype=bool)
+    keep[1::10] = False  # a tenth of the samples lost
+    joint, wrench = _topics(rec, keep)
+    setup = build_teleoperation(SCENARIO, values)
+    live = live_recording(joint, wrench, EPOCH, setup, 4.0)
+    fractions = recorded_fraction(joint, wrench, EPOCH, setup)
+    assert all(f == pytest.approx(0.9, abs=1e-3) for f in fractions.values())
+    q = live["q_m"]
+    assert np.all(np.isfinite(q))
+    assert np.max(np.abs(q - rec["q_m"])) < 1e-4  # linear between the kept samples
+    got, want = compute_metrics(live), compute_metrics(rec)
+    assert got["position_rmse_m"] == pytest.approx(want["position_rmse_m"], rel=0.05)

@@ -1,0 +1,156 @@
+"""The launch-free harness: configs, start-up, connection, clean stop, failure reports."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from teleop_bringup.graph import (
+    Graph,
+    NodeFailedError,
+    list_configs,
+    load_config,
+    watch,
+)
+from teleop_core.bag import bag_info
+from teleop_core.errors import ConfigError
+
+DOMAIN_ID = 70
+CLI_DOMAIN_ID = 73
+
+
+def _alive_on_domain(domain: int) -> list[int]:
+    """Pids of teleop processes running with ROS_DOMAIN_ID=domain (orphans, if any)."""
+    pids = []
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit() or int(entry.name) == os.getpid():
+            continue
+        try:
+            environ = (entry / "environ").read_bytes().split(b"\0")
+            cmdline = (entry / "cmdline").read_bytes()
+            state = (entry / "stat").read_text().split()[2]
+        except OSError:
+            continue
+        if (f"ROS_DOMAIN_ID={domain}".encode() in environ and b"teleop" in cmdline
+                and state != "Z"):
+            pids.append(int(entry.name))
+    return pids
+
+
+def test_configs_parse_and_bad_configs_are_reported(tmp_path: Path) -> None:
+    assert {"default", "sim-time"} <= set(list_configs())
+    default = load_config("default")
+    assert [p.node for p in default.processes] == [
+        "/master/sim", "/slave/sim", "/master/controller", "/slave/controller",
+        "/slave/estimator", "/channel"]
+    assert default.start == ("/master/sim", "/slave/sim")
+    assert default.time == "real"
+    sim = load_config("sim-time")
+    assert sim.time == "sim"
+    assert sim.processes == default.processes
+    assert sim.params[: len(default.params)] == default.params
+    assert sim.expect["/clock"] == (1, 6)
+
+    with pytest.raises(ConfigError, match=r"known: .*default"):
+        load_config("no-such-config")
+    cases = {
+        "unknown: 1\nprocesses: []\n": "unknown keys",
+        "processes: [{name: a, executable: x}]\n": "needs name, executable and node",
+        "processes: [{name: a, executable: x, node: a}]\n": "must be /ns/name",
+        "params: [nope.params.yaml]\nprocesses: [{name: a, executable: x, node: /a}]\n":
+            "not found",
+        "processes: [{name: a, executable: x, node: /a}]\nstart: [/b]\n": "unknown nodes",
+        "processes: [{name: a, executable: x, node: /a}]\ntime: warp\n": "real or sim",
+        "processes: [{name: a, executable: x, node: /a}]\nexpect: {/t: [1]}\n":
+            "publishers, subscribers",
+        f"extends: {tmp_path / 'loop.yaml'}\n": "loops",
+    }
+    for i, (text, message) in enumerate(cases.items()):
+        path = tmp_path / ("loop.yaml" if "extends" in text else f"bad{i}.yaml")
+        path.write_text(text, encoding="utf-8")
+        with pytest.raises(ConfigError, match=message):
+            load_config(path)
+    with pytest.raises(ConfigError, match="unknown nodes"):
+        Graph(default, domain_id=DOMAIN_ID, overrides={"/nobody": {"x": 1.0}})
+
+
+@pytest.mark.ros
+def test_default_graph_connects_runs_and_stops_cleanly(tmp_path: Path) -> None:
+    overrides = {"/channel": {"forward.delay": 0.02, "backward.delay": 0.02}}
+    recorded = ["/slave/state", "/master/sim/operator_force"]
+    graph = Graph(load_config("default"), domain_id=DOMAIN_ID, overrides=overrides,
+                  run_dir=tmp_path / "logs", record=tmp_path / "bag", record_topics=recorded)
+    with graph as g:
+        g.wait_connected(60.0)  # the recorder starts up on what the 1 kHz chain leaves
+        status = watch(g)
+        epoch = g.start_scenario()
+        assert abs(epoch - time.time()) < 5.0
+        nodes = {"/master/sim", "/slave/sim", "/master/controller", "/slave/controller",
+                 "/slave/estimator", "channel/forward", "channel/backward"}
+        g.spin_until(lambda: nodes <= set(status), 10.0, "every node's diagnostics")
+        first = int(status["/master/controller"]["steps"])
+        g.run(1.2)
+        assert int(status["/master/controller"]["steps"]) > first
+        assert status["/master/controller"]["safe"] == "false"
+        assert status["/slave/controller"]["safe"] == "false"
+        assert float(status["channel/forward"]["delivered"]) > 0.0
+        pids = [p.pid for p in g.processes.values()]
+    assert set(graph.processes) == {p.name for p in graph.config.processes} | {"recorder"}
+    assert graph.result.status == dict.fromkeys(graph.processes, 0)
+    info = bag_info(tmp_path / "bag")
+    counts = {t.name: t.count for t in info.topics}
+    assert set(counts) == set(recorded)
+    assert all(n > 100 for n in counts.values())  # recording from before the start
+    assert graph.result.escalated == {}
+    for pid in pids:
+        with pytest.raises(ProcessLookupError):
+            os.kill(pid, 0)
+    assert _alive_on_domain(DOMAIN_ID) == []
+
+
+@pytest.mark.ros
+def test_a_failing_node_is_named_with_its_stderr(tmp_path: Path) -> None:
+    config = tmp_path / "failing.yaml"
+    config.write_text(
+        "processes:\n"
+        "  - {name: fine, executable: teleop_channel_node, node: /channel}\n"
+        "  - {name: broken, executable: teleop_sim_node, node: /master/sim}\n"
+        "expect: {/never/published: [1, 0]}\n", encoding="utf-8")
+    overrides = {"/master/sim": {"rate_hz": 3.0}}
+    with pytest.raises(NodeFailedError) as failure, Graph(
+            load_config(config), domain_id=DOMAIN_ID, overrides=overrides,
+            run_dir=tmp_path / "logs") as g:
+        g.wait_connected(30.0)
+    text = str(failure.value)
+    assert "process broken (teleop_sim_node) exited with status 2" in text
+    assert "teleop_sim_node: error: parameter rate_hz" in text
+    assert _alive_on_domain(DOMAIN_ID) == []
+
+
+@pytest.mark.ros
+def test_cli_stops_everything_on_sigint(tmp_path: Path) -> None:
+    cli = subprocess.Popen(
+        [sys.executable, "-m", "teleop_bringup.cli", "graph", "--domain-id",
+         str(CLI_DOMAIN_ID), "--logs", str(tmp_path / "logs"), "--set",
+         "/channel:forward.delay=0.02"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        assert cli.stdout is not None
+        line = cli.stdout.readline()  # blocks until connected (or the CLI failed)
+        assert "connected" in line, line + cli.stderr.read() if cli.stderr else ""
+        assert len(_alive_on_domain(CLI_DOMAIN_ID)) >= 6
+        cli.send_signal(signal.SIGINT)
+        out, err = cli.communicate(timeout=30)
+    finally:
+        if cli.poll() is None:
+            cli.kill()
+            cli.wait()
+    assert cli.returncode == 0, err
+    assert "status:" in out
+    assert "did not stop" not in err
+    assert _alive_on_domain(CLI_DOMAIN_ID) == []

@@ -1,0 +1,58 @@
+"""The `sim-time` graph: /clock from the master-site simulator, the slave site in lockstep."""
+
+from __future__ import annotations
+
+import math
+import time
+from pathlib import Path
+
+import pytest
+from rosgraph_msgs.msg import Clock
+from teleop_bringup.graph import Graph, load_config, observe
+from teleop_core.contract import CLOCK_QOS, from_time
+
+from teleop_core import topics
+
+pytestmark = pytest.mark.ros
+
+DOMAIN_ID = 72
+RATE_HZ = 250.0
+LAG_PERIODS = 50
+"""How far apart the probe may see the clock and the slave site at the end (latency)."""
+
+
+@pytest.mark.parametrize("scale", [0.5, 3.0])
+def test_sim_time_graph_runs_in_lockstep(tmp_path: Path, scale: float) -> None:
+    config = load_config("sim-time")
+    overrides = {"/master/sim": {"time_scale": scale, "motion_start": 0.2},
+                 "/channel": {"forward.delay": 0.05, "backward.delay": 0.05}}
+    with Graph(config, domain_id=DOMAIN_ID, overrides=overrides,
+               run_dir=tmp_path / "logs") as g:
+        g.wait_connected(30.0)
+        clock: list[tuple[float, float]] = []
+        g.node.create_subscription(
+            Clock, topics.CLOCK, lambda m: clock.append((time.monotonic(), from_time(m.clock))),
+            CLOCK_QOS)
+        obs = observe(g, [topics.MASTER_DEVICE_STATE, topics.SLAVE_DEVICE_STATE,
+                          topics.SLAVE_STATE, topics.MASTER_DEVICE_COMMAND])
+        epoch = g.start_scenario(delay=0.1)
+        assert epoch < 1e6  # simulated seconds since the simulator started, not wall time
+        g.spin_until(lambda: g.now() > epoch + 0.5 + 1.0 * scale, 30.0, "simulated time")
+
+        (w0, c0), (w1, c1) = clock[len(clock) // 4], clock[-1]
+        ratio = (c1 - c0) / (w1 - w0)
+        print(f"time scale {scale}: simulated/real = {ratio:.3f}")
+        assert 0.7 * scale <= ratio <= 1.2 * scale
+
+        # Both sites on the clock's period grid (same phase: multiples of 1/rate from 0), the
+        # stepping slave site keeping up with the clock.
+        for topic in (topics.MASTER_DEVICE_STATE, topics.SLAVE_DEVICE_STATE):
+            stamps = [s.stamp * RATE_HZ for s in obs.joint[topic]]
+            assert stamps
+            assert all(abs(k - round(k)) < 1e-6 for k in stamps)
+        slave_stamps = [s.stamp for s in obs.joint[topics.SLAVE_DEVICE_STATE]]
+        assert abs(max(slave_stamps) - c1) <= LAG_PERIODS / RATE_HZ
+        slave = obs.joint[topics.SLAVE_STATE]
+        assert math.isfinite(slave[-1].echo_stamp)  # the slave applies master commands
+        assert any(s.effort != 0.0 for s in obs.joint[topics.MASTER_DEVICE_COMMAND])
+    assert g.result.status == dict.fromkeys(g.processes, 0)

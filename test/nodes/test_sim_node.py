@@ -1,0 +1,72 @@
+"""`teleop_sim_node` as a process: device period, zero-order hold, timeout, dropped commands."""
+
+from __future__ import annotations
+
+import itertools
+import math
+from pathlib import Path
+
+import pytest
+from sensor_msgs.msg import JointState
+from teleop_bringup.graph import Graph, load_config, observe, watch
+from teleop_core.contract import CONTROL_QOS
+from teleop_core.node_runtime import encode_joint_state
+from teleop_core.samples import JointSample
+
+pytestmark = pytest.mark.ros
+
+DOMAIN_ID = 63
+RATE_HZ = 500.0
+TIMEOUT_S = 0.05
+
+
+def test_device_holds_times_out_and_drops_bad_commands(tmp_path: Path) -> None:
+    config = tmp_path / "sim-test.yaml"
+    config.write_text(
+        "processes:\n  - {name: sim, executable: teleop_sim_node, node: /master/sim}\n"
+        "expect: {/master/device/state: [1, 0], /master/device/command: [0, 1]}\n",
+        encoding="utf-8")
+    overrides = {"/master/sim": {"rate_hz": RATE_HZ, "command_timeout": TIMEOUT_S}}
+    with Graph(load_config(config), domain_id=DOMAIN_ID, overrides=overrides,
+               run_dir=tmp_path / "logs") as g:
+        g.wait_connected(30.0)
+        obs = observe(g, ["/master/device/state"])
+        status = watch(g)
+        states = obs.joint["/master/device/state"]
+        pub = g.node.create_publisher(JointState, "/master/device/command", CONTROL_QOS)
+        g.spin_until(lambda: len(states) > 50, 20.0, "device samples")
+
+        # At rest, no command: zero force, no motion (the operator waits for the epoch).
+        assert all(s.effort == 0.0 and s.position == 0.0 for s in states)
+        ticks = [(b.stamp - a.stamp) * RATE_HZ for a, b in itertools.pairwise(states)]
+        assert all(abs(k - round(k)) < 1e-3 and round(k) >= 1 for k in ticks)
+
+        def command(force: float, stamp: float) -> None:
+            pub.publish(encode_joint_state(JointSample(stamp, math.nan, math.nan, force),
+                                           "master"))
+
+        # A held command pushes the slider toward +q against the hand's spring.
+        last = states[-1].stamp
+        for k in range(150):
+            command(2.0, last + k * 1e-3)
+            g.spin_once(1.0 / RATE_HZ)
+        pushed = states[-1]
+        assert pushed.effort == 2.0
+        assert pushed.position > 1e-3
+
+        # Non-finite and out-of-order commands are dropped: the held 2 N stays.
+        command(math.nan, last + 1.0)
+        command(5.0, last)
+        g.spin_once(0.002)
+        assert states[-1].effort == 2.0
+
+        # No command for longer than the timeout: the device applies zero force.
+        g.spin_until(lambda: states[-1].stamp > pushed.stamp + 5 * TIMEOUT_S, 10.0,
+                     "samples after the command timeout")
+        assert states[-1].effort == 0.0
+        g.spin_until(lambda: "/master/sim" in status, 5.0, "diagnostics")
+        g.spin_once(1.1)
+        counters = status["/master/sim"]
+        assert int(counters["dropped_nonfinite"]) == 1
+        assert int(counters["dropped_out_of_order"]) == 1
+        assert counters["zero_force"] == "true"
