@@ -45,6 +45,11 @@ class ConstantDelay:
     def __init__(self, delay: float) -> None:
         self._deliveries = (_check_range("delay", delay, 0.0, math.inf),)
 
+    @property
+    def delay(self) -> float:
+        """The one-way delay (s)."""
+        return self._deliveries[0]
+
     def deliveries(self, send_time: float, rng: np.random.Generator) -> tuple[float, ...]:
         """``(delay,)`` whatever the send time."""
         return self._deliveries

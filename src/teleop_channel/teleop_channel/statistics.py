@@ -58,10 +58,11 @@ class ChannelStatistics:
     def record_sent(self, copies: int) -> None:
         """One message offered to the path, scheduled for ``copies`` deliveries (0 = lost)."""
         self.sent += 1
-        if copies == 0:
-            self.lost += 1
-        elif copies > 1:
-            self.duplicated += copies - 1
+        if copies != 1:
+            if copies == 0:
+                self.lost += 1
+            elif copies > 1:
+                self.duplicated += copies - 1
 
     def record_delivery(
         self, send_time: float, requested_delay: float, delivered_delay: float
@@ -72,15 +73,20 @@ class ChannelStatistics:
         self._last_send = send_time
         error = delivered_delay - requested_delay
         self._delay_sum += delivered_delay
-        self._delay_max = max(self._delay_max, delivered_delay)
-        self._error_max = max(self._error_max, error)
-        if self.delivered % self._stride == 0:
-            self._delays.append(delivered_delay)
+        # Comparisons, not max(): this runs once per delivery (5 kHz per path offline).
+        if delivered_delay > self._delay_max:  # noqa: PLR1730
+            self._delay_max = delivered_delay
+        if error > self._error_max:  # noqa: PLR1730
+            self._error_max = error
+        n = self.delivered
+        self.delivered = n + 1
+        if n % self._stride == 0:
+            delays = self._delays
+            delays.append(delivered_delay)
             self._errors.append(error)
-            if len(self._delays) == self._capacity:
-                del self._delays[1::2], self._errors[1::2]
+            if len(delays) == self._capacity:
+                del delays[1::2], self._errors[1::2]
                 self._stride *= 2
-        self.delivered += 1
 
     def delays(self) -> npt.NDArray[np.float64]:
         """The sampled delivered delays (s), in delivery order."""

@@ -13,6 +13,8 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import NamedTuple
 
+_isfinite = math.isfinite
+
 
 class JointSample(NamedTuple):
     """One stamped 1-DOF sample: position (m), velocity (m/s), effort (N); stamp in seconds.
@@ -32,9 +34,9 @@ class JointSample(NamedTuple):
 
     def is_finite(self) -> bool:
         """True when stamp, position, velocity and effort are all finite."""
-        isfinite = math.isfinite
+        stamp, position, velocity, effort, _ = self
         return (
-            isfinite(self[0]) and isfinite(self[1]) and isfinite(self[2]) and isfinite(self[3])
+            _isfinite(stamp) and _isfinite(position) and _isfinite(velocity) and _isfinite(effort)
         )
 
 

@@ -15,6 +15,8 @@ from teleop_core.device import LM2070, DeviceParameters
 from teleop_core.errors import ConfigError
 from teleop_core.samples import JointSample
 
+_isfinite = math.isfinite
+
 
 @dataclass(frozen=True)
 class ObserverConfig:
@@ -59,10 +61,13 @@ class RemoteLink:
 
     def accept(self, sample: JointSample, now: float) -> bool:
         """Keep `sample` if finite and in order; count and drop it otherwise."""
-        if not sample.is_finite():
+        stamp, position, velocity, effort, _ = sample  # JointSample.is_finite, inlined
+        if not (_isfinite(stamp) and _isfinite(position) and _isfinite(velocity)
+                and _isfinite(effort)):
             self.dropped_nonfinite += 1
             return False
-        if self.last is not None and sample.stamp <= self.last.stamp:
+        last = self.last
+        if last is not None and stamp <= last.stamp:
             self.dropped_out_of_order += 1
             return False
         self.last = sample

@@ -20,9 +20,10 @@ force and no slave command, so the slave's own watchdog holds it too.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from enum import StrEnum
-from typing import Protocol
+from typing import NamedTuple, Protocol
 
 from teleop_core.control.bilateral import BilateralGains, MotionGains, bilateral_accelerations
 from teleop_core.control.passivity import PassivityObserverController
@@ -86,8 +87,7 @@ class MasterConfig:
     passivity_max_damping_n_s_per_m: float = 200.0
 
 
-@dataclass(frozen=True, slots=True)
-class MasterOutput:
+class MasterOutput(NamedTuple):
     """One period's result of the master."""
 
     force_command_n: float
@@ -97,6 +97,16 @@ class MasterOutput:
     slave_velocity: float
     slave_force: float
     safe: bool
+
+
+_LOCAL, _DELAYED = ForceFeedback.LOCAL, ForceFeedback.DELAYED
+_PREDICTED, _BILATERAL = RenderPoint.PREDICTED, ControlMode.BILATERAL
+"""Enum members as module constants: `Enum.MEMBER` costs an attribute look-up through the
+enum class on every control period."""
+_NAN = math.nan
+_isfinite = math.isfinite
+_new = tuple.__new__
+"""Builds the NamedTuples of the control period without their Python-level `__new__`."""
 
 
 class MasterController:
@@ -126,10 +136,10 @@ class MasterController:
         """A (delayed) slave state arrived at local time `now`; False when dropped."""
         if not self.link.accept(sample, now):
             return False
-        if self.predictor is not None and self.predictor.started:
-            self.predictor.correct(
-                sample.position, sample.velocity, sample.stamp, sample.echo_stamp
-            )
+        predictor = self.predictor
+        if predictor is not None and predictor.started:
+            stamp, position, velocity, _, echo_stamp = sample
+            predictor.correct(position, velocity, stamp, echo_stamp)
         return True
 
     def on_environment(self, estimate: EnvironmentEstimate, now: float) -> None:
@@ -141,48 +151,52 @@ class MasterController:
 
     def step(self, device: JointSample) -> MasterOutput | None:
         """One control period on a master device sample; None when it is not finite."""
-        if not device.is_finite():
+        now, q_m, v_m, effort, _ = device
+        if not (_isfinite(now) and _isfinite(q_m) and _isfinite(v_m) and _isfinite(effort)):
             self.dropped_device_samples += 1
             return None
         cfg = self.config
-        now, q_m, v_m = device.stamp, device.position, device.velocity
-        f_m = self.rfob.update(self.acceleration.applied_force_n, v_m)
-        state = JointSample(now, q_m, v_m, f_m)
-        remote = self.link.last
-        if remote is None or not self.link.fresh(now):
-            if self.predictor is not None:
-                self.predictor.started = False
-            u = self.acceleration.hold_zero(v_m)
-            return MasterOutput(u, state, None, float("nan"), float("nan"), 0.0, safe=True)
+        acceleration = self.acceleration
+        f_m = self.rfob.update(acceleration.applied_force_n, v_m)
+        state = _new(JointSample, (now, q_m, v_m, f_m, _NAN))
+        link = self.link
+        remote = link.last
+        predictor = self.predictor
+        if remote is None or not link.fresh(now):
+            if predictor is not None:
+                predictor.started = False
+            u = acceleration.hold_zero(v_m)
+            return _new(MasterOutput, (u, state, None, _NAN, _NAN, 0.0, True))
 
-        if self.predictor is not None:
-            if not self.predictor.started:
-                self.predictor.start(remote.position, remote.velocity)
-            q_s, v_s = self.predictor.prediction()
+        if predictor is not None:
+            if not predictor.started:
+                predictor.start(remote.position, remote.velocity)
+            q_s, v_s = predictor.prediction()
         else:
             q_s, v_s = remote.position, remote.velocity
 
-        if cfg.force_feedback is ForceFeedback.LOCAL:
+        feedback = cfg.force_feedback
+        if feedback is _LOCAL:
             assert self.renderer is not None
-            if cfg.render_point is RenderPoint.PREDICTED:
+            if cfg.render_point is _PREDICTED:
                 f_s = self.renderer.force(q_s, v_s, now)
             else:
                 f_s = self.renderer.force(q_m, v_m, now)
-        elif cfg.force_feedback is ForceFeedback.DELAYED:
+        elif feedback is _DELAYED:
             f_s = remote.effort
         else:
             f_s = 0.0
 
-        if cfg.mode is ControlMode.BILATERAL:
+        if cfg.mode is _BILATERAL:
             a_m, a_s = bilateral_accelerations(cfg.bilateral, q_m, v_m, f_m, q_s, v_s, f_s)
             if self.passivity is not None:
                 a_m += self.passivity.update(-f_m, v_m) / cfg.nominal.mass_kg
-            u = self.acceleration.command(a_m, v_m)
+            u = acceleration.command(a_m, v_m)
         else:
             a_s = cfg.motion.pd(q_m, v_m, q_s, v_s)
             u = 0.0
 
-        if self.predictor is not None:
-            self.predictor.advance(now, a_s, q_m, v_m)
-        command = JointSample(now, q_m, v_m, cfg.slave_nominal.mass_kg * a_s)
-        return MasterOutput(u, state, command, q_s, v_s, f_s, safe=False)
+        if predictor is not None:
+            predictor.advance(now, a_s, q_m, v_m)
+        command = _new(JointSample, (now, q_m, v_m, cfg.slave_nominal.mass_kg * a_s, _NAN))
+        return _new(MasterOutput, (u, state, command, q_s, v_s, f_s, False))

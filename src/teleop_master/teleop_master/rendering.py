@@ -30,6 +30,8 @@ from teleop_core.errors import ConfigError, EstimationError
 from teleop_core.estimation.contact_models import ContactModel, make_contact_model
 from teleop_core.samples import EnvironmentEstimate
 
+_isfinite = math.isfinite
+
 
 @dataclass(frozen=True)
 class RenderingConfig:
@@ -67,6 +69,7 @@ class EstimatedEnvironment:
         self._n = n
         self.tank_j = config.tank_initial_j
         self._last_time = math.nan
+        self._gain_dt = self._gain_smoothing = self._gain = math.nan
         self._last_penetration = 0.0
         self._last_velocity = 0.0
         self.rejected = 0
@@ -101,48 +104,61 @@ class EstimatedEnvironment:
         if not math.isfinite(self._q_e):  # first surface ever: nothing stored yet, take it
             self._smooth_q_e = self._q_e = q_e
 
-    def _potential(self, theta: list[float], penetration: float) -> float:
-        return self.model.potential(theta, penetration) if penetration > 0.0 else 0.0
-
     def force(self, position: float, velocity: float, now: float) -> float:
         """Rendered f̂_s (N, ≥ 0) at this position and velocity, at local time `now`."""
-        cfg = self.config
-        dt = now - self._last_time if math.isfinite(self._last_time) else 0.0
+        dt = now - self._last_time if _isfinite(self._last_time) else 0.0
         self._last_time = now
-        if not math.isfinite(self._q_e):
+        if not _isfinite(self._q_e):
             return 0.0
+        smooth = self._smooth
         if dt > 0.0:
-            a = 1.0 - math.exp(-dt / cfg.smoothing_s) if cfg.smoothing_s > 0.0 else 1.0
-            smooth = self._smooth
+            smoothing = self.config.smoothing_s
+            if dt != self._gain_dt or smoothing != self._gain_smoothing:  # once per period length
+                self._gain_dt, self._gain_smoothing = dt, smoothing
+                self._gain = 1.0 - math.exp(-dt / smoothing) if smoothing > 0.0 else 1.0
+            a = self._gain
+            target = self._target
             for i in range(self._n):
-                smooth[i] += a * (self._target[i] - smooth[i])
+                smooth[i] += a * (target[i] - smooth[i])
             self._smooth_q_e += a * (self._target_q_e - self._smooth_q_e)
-        # Energy the stored state would gain by moving to the smoothed parameters here.
-        now_pen = position - self._q_e
-        stored = self._potential(self._theta, now_pen)
-        new_pen = position - self._smooth_q_e
-        cost = self._potential(self._smooth, new_pen) - stored
+        # Energy the stored state would gain by moving to the smoothed parameters here. The
+        # model is evaluated in contact only (δ > 0): force and potential V(θ, δ) are 0 outside.
+        model = self.model
+        theta = self._theta
+        pen = position - self._q_e
+        stored = model.potential(theta, pen) if pen > 0.0 else 0.0
+        pen = position - self._smooth_q_e
+        stored_new = model.potential(smooth, pen) if pen > 0.0 else 0.0
+        cost = stored_new - stored
         if cost <= self.tank_j:
-            self._theta[:] = self._smooth
+            theta[:] = smooth
             self._q_e = self._smooth_q_e
             self.tank_j -= cost
         else:
             share = self.tank_j / cost if cost > 0.0 else 0.0
             for i in range(self._n):
-                self._theta[i] += share * (self._smooth[i] - self._theta[i])
+                theta[i] += share * (smooth[i] - theta[i])
             self._q_e += share * (self._smooth_q_e - self._q_e)
-            self.tank_j -= self._potential(self._theta, position - self._q_e) - stored
+            pen = position - self._q_e
+            stored_new = model.potential(theta, pen) if pen > 0.0 else 0.0
+            self.tank_j -= stored_new - stored
             self.deferred_updates += 1
-        penetration = position - self._q_e
-        theta, last = self._theta, self._last_penetration
-        f = self.model.force(theta, penetration, velocity)
+        penetration = position - self._q_e  # stored_new is the potential at it
+        last = self._last_penetration
+        f = model.force(theta, penetration, velocity) if penetration > 0.0 else 0.0
         # Fill the tank with what the law dissipated over the last period at fixed θ:
         # trapezoidal work minus the change of stored energy (exact for a pure spring).
         if dt > 0.0:
-            f_last = self.model.force(theta, last, self._last_velocity)
+            if last > 0.0:
+                f_last = model.force(theta, last, self._last_velocity)
+                stored_last = model.potential(theta, last)
+            else:
+                f_last = stored_last = 0.0
             work = 0.5 * (f + f_last) * (penetration - last)
-            stored_change = self._potential(theta, penetration) - self._potential(theta, last)
-            self.tank_j = min(cfg.tank_max_j, self.tank_j + max(0.0, work - stored_change))
+            dissipated = work - (stored_new - stored_last)
+            tank = self.tank_j + (dissipated if dissipated > 0.0 else 0.0)
+            max_j = self.config.tank_max_j
+            self.tank_j = tank if tank < max_j else max_j
         self._last_penetration = penetration
         self._last_velocity = velocity
         return f

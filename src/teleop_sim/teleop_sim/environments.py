@@ -8,9 +8,9 @@ position q_e (m). Material presets (docs/simulator.md) are in `MATERIALS`; build
 
 from __future__ import annotations
 
-import bisect
 import itertools
 import math
+from bisect import bisect_right
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Literal, Protocol
@@ -158,7 +158,7 @@ class ScheduledEnvironment:
 
     def force(self, t: float, position: float, velocity: float) -> float:
         """Force (N) of the segment active at t."""
-        return self._envs[bisect.bisect_right(self._starts, t)].force(t, position, velocity)
+        return self._envs[bisect_right(self._starts, t)].force(t, position, velocity)
 
 
 ContactModel = Literal["kelvin_voigt", "hunt_crossley"]

@@ -19,6 +19,7 @@ import numpy as np
 from teleop_core.errors import ConfigError
 
 _TWO_PI = 2.0 * math.pi
+_sin, _cos = math.sin, math.cos
 
 
 class Reference(Protocol):
@@ -30,6 +31,10 @@ class Reference(Protocol):
 
     def velocity(self, t: float) -> float:
         """ṙ(t) (m/s)."""
+        ...
+
+    def state(self, t: float) -> tuple[float, float]:
+        """(r(t), ṙ(t)), equal to (position(t), velocity(t)); one call per simulation step."""
         ...
 
 
@@ -91,6 +96,10 @@ class Hold:
         """0 m/s."""
         return 0.0
 
+    def state(self, t: float) -> tuple[float, float]:
+        """(value, 0) (m, m/s)."""
+        return self._value, 0.0
+
 
 class Delayed:
     """A reference that starts at `start` (s): r(t) = inner(t − start), held at inner(0) before."""
@@ -110,6 +119,12 @@ class Delayed:
         """0 before start, then the inner velocity (m/s)."""
         return self._inner.velocity(t - self._start) if t > self._start else 0.0
 
+    def state(self, t: float) -> tuple[float, float]:
+        """(position(t), velocity(t)) (m, m/s)."""
+        if t > self._start:
+            return self._inner.state(t - self._start)
+        return self._inner.position(0.0), 0.0
+
 
 class Sinusoid:
     """r(t) = offset + amplitude·sin(2π f t + phase); amplitude, offset in m, f in Hz, phase rad."""
@@ -127,11 +142,16 @@ class Sinusoid:
 
     def position(self, t: float) -> float:
         """r(t) (m)."""
-        return self._offset + self._a * math.sin(self._w * t + self._phase)
+        return self._offset + self._a * _sin(self._w * t + self._phase)
 
     def velocity(self, t: float) -> float:
         """ṙ(t) = 2π f·amplitude·cos(2π f t + phase) (m/s)."""
-        return self._a * self._w * math.cos(self._w * t + self._phase)
+        return self._a * self._w * _cos(self._w * t + self._phase)
+
+    def state(self, t: float) -> tuple[float, float]:
+        """(r(t), ṙ(t)) (m, m/s)."""
+        angle = self._w * t + self._phase
+        return self._offset + self._a * _sin(angle), self._a * self._w * _cos(angle)
 
 
 class Steps:
@@ -187,6 +207,10 @@ class Steps:
             )
         return v
 
+    def state(self, t: float) -> tuple[float, float]:
+        """(r(t), ṙ(t)) (m, m/s)."""
+        return self.position(t), self.velocity(t)
+
 
 class RandomReference:
     """Smooth band-limited random motion: offset + Σ a sin(2π f_i t + φ_i), i = 1…components.
@@ -235,6 +259,10 @@ class RandomReference:
         for w, phi in zip(self._w, self._phi, strict=True):
             s += w * math.cos(w * t + phi)
         return self._a * s
+
+    def state(self, t: float) -> tuple[float, float]:
+        """(r(t), ṙ(t)) (m, m/s)."""
+        return self.position(t), self.velocity(t)
 
 
 class StepForce:
@@ -338,10 +366,11 @@ class ImpedanceOperator:
 
     def hand_force(self, t: float, position: float, velocity: float) -> float:
         """F_hand (N), + toward the environment."""
-        ref = self._reference
-        f = self._k * (ref.position(t) - position) + self._b * (ref.velocity(t) - velocity)
-        return min(max(f, -self._fmax), self._fmax)
+        return -self.force(t, position, velocity)
 
     def force(self, t: float, position: float, velocity: float) -> float:
         """−F_hand (N), DESIGN's sign."""
-        return -self.hand_force(t, position, velocity)
+        r, r_dot = self._reference.state(t)
+        f = self._k * (r - position) + self._b * (r_dot - velocity)
+        fmax = self._fmax
+        return -fmax if f > fmax else fmax if f < -fmax else -f

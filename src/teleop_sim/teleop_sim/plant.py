@@ -30,6 +30,10 @@ from teleop_core.errors import ConfigError
 from teleop_core.samples import JointSample
 
 _isfinite = math.isfinite
+_floor = math.floor
+_NAN = math.nan
+_new = tuple.__new__
+"""Builds a `JointSample` without the NamedTuple's Python-level `__new__` (5 kHz path)."""
 
 _NOISE_BLOCK = 4096
 """Number of normal deviates drawn from the generator at a time."""
@@ -170,11 +174,12 @@ class LinearMotor:
             self._pos_noise_i = i + 1
         return math.floor(q / self._res)
 
-    def step(self, force_command_n: float, external_force_n: float) -> None:
+    def step(self, force_command_n: float, external_force_n: float) -> tuple[float, float, float]:
         """Advance one step of 1/rate_hz s under force command u (N) and load force f (N).
 
         u is saturated at ±force_limit_n; f is the force the device exerts on its load (the
-        load pushes back with −f). Raises ConfigError for a non-finite command or load force.
+        load pushes back with −f). Returns the new true state: time (s), position q (m) and
+        velocity q̇ (m/s). Raises ConfigError for a non-finite command or load force.
         """
         if not (_isfinite(force_command_n) and _isfinite(external_force_n)):
             raise ConfigError(
@@ -182,7 +187,11 @@ class LinearMotor:
                 f"external force {external_force_n!r} N"
             )
         fmax = self._fmax
-        u = min(max(float(force_command_n), -fmax), fmax)
+        u = float(force_command_n)
+        if u > fmax:
+            u = fmax
+        elif u < -fmax:
+            u = -fmax
         self._applied = u
         f = u - external_force_n
         if self._ripple_std:
@@ -218,10 +227,11 @@ class LinearMotor:
             vn = 0.0
         self._q = q
         self._v = vn
-        self._steps += 1
-        counts = self._quantise(q) if self._pos_std else math.floor(q / self._res)
+        steps = self._steps = self._steps + 1
+        counts = self._quantise(q) if self._pos_std else _floor(q / self._res)
         self._vel_est = self._alpha * self._vel_est + self._vel_gain * (counts - self._counts)
         self._counts = counts
+        return steps * self._h, q, vn
 
     @property
     def params(self) -> DeviceParameters:
@@ -255,6 +265,7 @@ class LinearMotor:
 
     def measure(self) -> JointSample:
         """What the rig measures now: quantised position, filtered velocity, applied force."""
-        return JointSample(
-            self._steps * self._h, self._counts * self._res, self._vel_est, self._applied
+        return _new(
+            JointSample,
+            (self._steps * self._h, self._counts * self._res, self._vel_est, self._applied, _NAN),
         )

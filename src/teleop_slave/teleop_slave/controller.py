@@ -11,7 +11,9 @@ PD, and say so in `SlaveOutput.safe`.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 from teleop_core.control.bilateral import MotionGains
 from teleop_core.device import LM2070, DeviceParameters
@@ -36,13 +38,18 @@ class SlaveConfig:
     """Force bound of the safe state (N)."""
 
 
-@dataclass(frozen=True, slots=True)
-class SlaveOutput:
+class SlaveOutput(NamedTuple):
     """One period's result: device force command, the state to publish, and whether safe."""
 
     force_command_n: float
     state: JointSample
     safe: bool
+
+
+_NAN = math.nan
+_isfinite = math.isfinite
+_new = tuple.__new__
+"""Builds the NamedTuples of the control period without their Python-level `__new__`."""
 
 
 class SlaveController:
@@ -61,23 +68,24 @@ class SlaveController:
 
     def step(self, device: JointSample) -> SlaveOutput | None:
         """One control period on a device sample; None when the sample is not finite."""
-        if not device.is_finite():
+        now, q, v, effort, _ = device
+        if not (_isfinite(now) and _isfinite(q) and _isfinite(v) and _isfinite(effort)):
             self.dropped_device_samples += 1
             return None
         cfg = self.config
-        now, q, v = device.stamp, device.position, device.velocity
-        force = self.rfob.update(self.acceleration.applied_force_n, v)
-        command = self.link.last
-        if command is None or not self.link.fresh(now):
+        acceleration = self.acceleration
+        force = self.rfob.update(acceleration.applied_force_n, v)
+        link = self.link
+        command = link.last
+        if command is None or not link.fresh(now):
             if self._hold_position is None:
                 self._hold_position = q
             a = cfg.hold_stiffness * (self._hold_position - q) - cfg.hold_damping * v
-            u = self.acceleration.command(a, v, cfg.hold_force_limit_n)
-            return SlaveOutput(u, JointSample(now, q, v, force), safe=True)
+            u = acceleration.command(a, v, cfg.hold_force_limit_n)
+            return _new(SlaveOutput, (u, _new(JointSample, (now, q, v, force, _NAN)), True))
         self._hold_position = None
-        a = command.effort / cfg.nominal.mass_kg + cfg.convergence.convergence(
-            command.position, command.velocity, q, v
-        )
-        u = self.acceleration.command(a, v)
-        echo = command.stamp + (now - self.link.last_arrival)
-        return SlaveOutput(u, JointSample(now, q, v, force, echo), safe=False)
+        issued, q_m, v_m, force_ref, _ = command  # the master's stamp, state and A_n·q̈_ref
+        a = force_ref / cfg.nominal.mass_kg + cfg.convergence.convergence(q_m, v_m, q, v)
+        u = acceleration.command(a, v)
+        echo = issued + (now - link.last_arrival)
+        return _new(SlaveOutput, (u, _new(JointSample, (now, q, v, force, echo)), False))

@@ -14,6 +14,7 @@ Nothing here depends on the wall clock, so a run is a pure function of its setti
 from __future__ import annotations
 
 import math
+import struct
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -68,6 +69,9 @@ SIGNALS = (
 DESIGN's sign (f_operator = force the master exerts on the hand); q_s_hat, v_s_hat, f_s_hat:
 what the master used for the slave; echo: master time of the command the slave applied."""
 
+_ROW = struct.Struct(f"{len(SIGNALS) - 1}d")
+"""Binary layout of the signals of one period (t excluded: it is k·dt)."""
+
 
 @dataclass
 class Recording:
@@ -91,65 +95,60 @@ def run(setup: Setup, progress: Progress | None = None) -> Recording:
     fwd, bwd, env_line = setup.forward, setup.backward, setup.environment
     estimator = setup.estimator
     estimate_every = max(1, round(setup.estimate_period_s / dt))
-    log: dict[str, list[float]] = {name: [] for name in SIGNALS}
-    cols = [log[name].append for name in SIGNALS]
-    (l_t, l_qm, l_vm, l_fm, l_um, l_fop, l_qs, l_vs, l_fs, l_us, l_fenv, l_echo,
-     l_qh, l_vh, l_fh, l_msafe, l_ssafe) = cols
+    rows = bytearray()  # one packed row of doubles per period: all signals but t
+    pack_row = _ROW.pack
     estimates: list[EnvironmentEstimate] = []
-    nan = math.nan
     report_every = max(1, steps // 20)
-    m_read, s_read = md.read(), sd.read()
+    # Bound methods: the loop below runs at the control rate.
+    fwd_push, fwd_pop, bwd_push, bwd_pop = fwd.push, fwd.pop_due, bwd.push, bwd.pop_due
+    on_command, on_slave_state = slave.on_command, master.on_slave_state
+    master_step, slave_step = master.step, slave.step
+    m_advance, s_advance = md.advance_sample, sd.advance_sample
+    m_sample, _, _, f_operator = md.read()
+    s_sample, _, _, f_environment = sd.read()
     start = time.perf_counter()
     for k in range(steps):
         t = k * dt
-        for command in fwd.pop_due(t):
-            slave.on_command(command, t)
-        for state in bwd.pop_due(t):
-            master.on_slave_state(state, t)
+        for command in fwd_pop(t):
+            on_command(command, t)
+        for state in bwd_pop(t):
+            on_slave_state(state, t)
         if env_line is not None:
             for estimate in env_line.pop_due(t):
                 master.on_environment(estimate, t)
 
-        m_sample = m_read.sample
-        s_sample = s_read.sample
-        m_out = master.step(m_sample)
-        s_out = slave.step(s_sample)
+        m_out = master_step(m_sample)
+        s_out = slave_step(s_sample)
         if m_out is None or s_out is None:
             raise RuntimeError("simulated device produced a non-finite sample")
-        if m_out.slave_command is not None:
-            fwd.push(m_out.slave_command, t)
-        bwd.push(s_out.state, t)
+        u_m, m_state, slave_command, q_s_hat, v_s_hat, f_s_hat, m_safe = m_out
+        u_s, s_state, s_safe = s_out
+        if slave_command is not None:
+            fwd_push(slave_command, t)
+        bwd_push(s_state, t)
         if estimator is not None:
-            estimator.update(s_out.state)
+            estimator.update(s_state)
             if env_line is not None and k % estimate_every == 0:
                 estimate = estimator.estimate(t)
                 estimates.append(estimate)
                 env_line.push(estimate, t)
 
-        l_t(t)
-        l_qm(m_sample.position)
-        l_vm(m_sample.velocity)
-        l_fm(m_out.state.effort)
-        l_um(m_out.force_command_n)
-        l_fop(m_read.external_force_n)
-        l_qs(s_sample.position)
-        l_vs(s_sample.velocity)
-        l_fs(s_out.state.effort)
-        l_us(s_out.force_command_n)
-        l_fenv(s_read.external_force_n)
-        l_echo(s_out.state.echo_stamp if not s_out.safe else nan)
-        l_qh(m_out.slave_position)
-        l_vh(m_out.slave_velocity)
-        l_fh(m_out.slave_force)
-        l_msafe(1.0 if m_out.safe else 0.0)
-        l_ssafe(1.0 if s_out.safe else 0.0)
+        _, q_m, v_m, f_m, _ = m_state  # the device's q, q̇ and the RFOB force
+        _, q_s, v_s, f_s, echo = s_state  # echo is NaN while the slave is safe
+        rows += pack_row(  # in SIGNALS order; the safe flags are packed as 1.0 / 0.0
+            q_m, v_m, f_m, u_m, f_operator, q_s, v_s, f_s, u_s, f_environment, echo,
+            q_s_hat, v_s_hat, f_s_hat, m_safe, s_safe,
+        )
 
-        m_read = md.advance(m_out.force_command_n, dt)
-        s_read = sd.advance(s_out.force_command_n, dt)
+        m_sample = m_advance(u_m, dt)
+        s_sample = s_advance(u_s, dt)
+        f_operator, f_environment = md.external_force_n, sd.external_force_n
         if progress is not None and k % report_every == 0:
             progress(t, setup.duration_s)
     wall = time.perf_counter() - start
     if progress is not None:
         progress(setup.duration_s, setup.duration_s)
-    signals = {name: np.asarray(values, dtype=float) for name, values in log.items()}
+    table = np.frombuffer(rows, dtype=float).reshape(steps, len(SIGNALS) - 1)
+    signals = {"t": np.arange(steps) * dt}  # the loop's k·dt, bit for bit
+    signals.update((name, table[:, i].copy()) for i, name in enumerate(SIGNALS[1:]))
     return Recording(setup, signals, estimates, wall)

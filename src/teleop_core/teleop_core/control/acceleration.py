@@ -15,19 +15,16 @@ class AccelerationController:
     that saturation does not wind the disturbance estimate up.
     """
 
-    __slots__ = ("_applied", "dob", "force_limit_n")
+    __slots__ = ("applied_force_n", "dob", "force_limit_n")
 
     def __init__(self, dob: DisturbanceObserver, force_limit_n: float) -> None:
         if not (math.isfinite(force_limit_n) and force_limit_n > 0.0):
             raise ConfigError(f"force_limit_n must be positive, got {force_limit_n!r}")
         self.dob = dob
         self.force_limit_n = float(force_limit_n)
-        self._applied = 0.0
-
-    @property
-    def applied_force_n(self) -> float:
-        """Last saturated force command (N)."""
-        return self._applied
+        self.applied_force_n = 0.0
+        """Last saturated force command (N); read-only by convention (a plain attribute, since
+        both site controllers read it every control period)."""
 
     def command(
         self, acceleration_ref: float, velocity_m_s: float, force_limit_n: float | None = None
@@ -36,16 +33,18 @@ class AccelerationController:
 
         `force_limit_n` tightens the saturation for this period (never loosens it).
         """
-        disturbance = self.dob.update(self._applied, velocity_m_s)
-        force = self.dob.mass_kg * acceleration_ref + disturbance
+        dob = self.dob
+        disturbance = dob.update(self.applied_force_n, velocity_m_s)
+        force = dob.mass_kg * acceleration_ref + disturbance
         limit = self.force_limit_n
         if force_limit_n is not None and force_limit_n < limit:
             limit = force_limit_n
-        self._applied = limit if force > limit else -limit if force < -limit else force
-        return self._applied
+        applied = limit if force > limit else -limit if force < -limit else force
+        self.applied_force_n = applied
+        return applied
 
     def hold_zero(self, velocity_m_s: float) -> float:
         """Safe state: command zero force and restart the DOB from rest."""
-        self._applied = 0.0
+        self.applied_force_n = 0.0
         self.dob.reset(velocity_m_s)
         return 0.0

@@ -21,6 +21,8 @@ from dataclasses import dataclass
 
 from teleop_core.errors import ConfigError
 
+_exp, _tanh = math.exp, math.tanh
+
 
 def _positive(name: str, value: float) -> float:
     if not (math.isfinite(value) and value > 0.0):
@@ -28,18 +30,28 @@ def _positive(name: str, value: float) -> float:
     return float(value)
 
 
+def _backward_euler_alpha(cutoff_rad_s: float, dt: float) -> float:
+    """α = g·dt/(1 + g·dt) of the backward-Euler low-pass y ← y + α(u − y)."""
+    g_dt = _positive("cutoff_rad_s", cutoff_rad_s) * _positive("dt", dt)
+    return g_dt / (1.0 + g_dt)
+
+
 class FirstOrderLowPass:
     """y' = g (u − y): exact for an input held over each period, or backward Euler."""
 
-    __slots__ = ("_alpha", "_dt", "cutoff_rad_s", "y")
+    __slots__ = ("_alpha", "_dt", "_var_alpha", "_var_dt", "cutoff_rad_s", "y")
 
     def __init__(
         self, cutoff_rad_s: float, dt: float, initial: float = 0.0, *, backward_euler: bool = False
     ) -> None:
         self.cutoff_rad_s = _positive("cutoff_rad_s", cutoff_rad_s)
         self._dt = _positive("dt", dt)
-        g_dt = self.cutoff_rad_s * self._dt
-        self._alpha = g_dt / (1.0 + g_dt) if backward_euler else 1.0 - math.exp(-g_dt)
+        self._alpha = (
+            _backward_euler_alpha(self.cutoff_rad_s, self._dt)
+            if backward_euler
+            else 1.0 - math.exp(-self.cutoff_rad_s * self._dt)
+        )
+        self._var_dt = self._var_alpha = 0.0
         self.y = initial
 
     def update(self, u: float) -> float:
@@ -50,7 +62,9 @@ class FirstOrderLowPass:
     def update_dt(self, u: float, dt: float) -> float:
         """Advance by a period dt other than the nominal one (variable-rate input)."""
         if dt > 0.0:
-            self.y += (1.0 - math.exp(-self.cutoff_rad_s * dt)) * (u - self.y)
+            if dt != self._var_dt:
+                self._var_dt, self._var_alpha = dt, 1.0 - _exp(-self.cutoff_rad_s * dt)
+            self.y += self._var_alpha * (u - self.y)
         return self.y
 
 
@@ -65,40 +79,54 @@ class FrictionModel:
     def force(self, velocity: float) -> float:
         """Friction force (N) opposing the motion at the given velocity (m/s)."""
         return (
-            self.coulomb_n * math.tanh(velocity / self.smoothing_velocity_m_s)
+            self.coulomb_n * _tanh(velocity / self.smoothing_velocity_m_s)
             + self.viscous_n_s_per_m * velocity
         )
 
 
 class DisturbanceObserver:
-    """DOB (4.5): τ̂_dis from the applied force command and the measured velocity."""
+    """DOB (4.5): τ̂_dis from the applied force command and the measured velocity.
 
-    __slots__ = ("_filter", "_gain", "mass_kg")
+    The backward-Euler low-pass is inlined (state `_y`) since it runs at the control rate.
+    """
+
+    __slots__ = ("_alpha", "_cutoff", "_gain", "_y", "mass_kg")
 
     def __init__(self, mass_kg: float, cutoff_rad_s: float, dt: float) -> None:
         self.mass_kg = _positive("mass_kg", mass_kg)
-        self._filter = FirstOrderLowPass(cutoff_rad_s, dt, backward_euler=True)
+        self._alpha = _backward_euler_alpha(cutoff_rad_s, dt)
+        self._cutoff = float(cutoff_rad_s)
         self._gain = cutoff_rad_s * mass_kg
+        self._y = 0.0
 
     @property
     def cutoff_rad_s(self) -> float:
         """Observer bandwidth g (rad/s)."""
-        return self._filter.cutoff_rad_s
+        return self._cutoff
 
     def update(self, applied_force_n: float, velocity_m_s: float) -> float:
         """One period: applied force F = K_n i (N), velocity q̇ (m/s) → τ̂_dis (N)."""
         g_v = self._gain * velocity_m_s
-        return self._filter.update(applied_force_n + g_v) - g_v
+        y = self._y
+        y = self._y = y + self._alpha * (applied_force_n + g_v - y)
+        return y - g_v
 
     def reset(self, velocity_m_s: float = 0.0) -> None:
         """Restart with zero disturbance estimate at the given velocity."""
-        self._filter.y = self._gain * velocity_m_s
+        self._y = self._gain * velocity_m_s
 
 
 class ReactionForceObserver:
-    """RFOB (4.7): f̂ = g_r/(s+g_r) · (F − A_n q̈ − B(q̇)) in pseudo-derivative form (N)."""
+    """RFOB (4.7): f̂ = g_r/(s+g_r) · (F − A_n q̈ − B(q̇)) in pseudo-derivative form (N).
 
-    __slots__ = ("_filter", "_gain", "friction", "mass_kg")
+    The backward-Euler low-pass and `FrictionModel.force` are inlined (state `_y`, the friction
+    coefficients cached when `friction` is set) since this runs at the control rate.
+    """
+
+    __slots__ = (
+        "_alpha", "_coulomb", "_cutoff", "_friction", "_gain", "_smoothing", "_viscous", "_y",
+        "mass_kg",
+    )
 
     def __init__(
         self,
@@ -108,21 +136,40 @@ class ReactionForceObserver:
         friction: FrictionModel | None = None,
     ) -> None:
         self.mass_kg = _positive("mass_kg", mass_kg)
-        self._filter = FirstOrderLowPass(cutoff_rad_s, dt, backward_euler=True)
+        self._alpha = _backward_euler_alpha(cutoff_rad_s, dt)
+        self._cutoff = float(cutoff_rad_s)
         self._gain = cutoff_rad_s * mass_kg
+        self._y = 0.0
         self.friction = friction or FrictionModel()
 
     @property
     def cutoff_rad_s(self) -> float:
         """Observer bandwidth g_r (rad/s)."""
-        return self._filter.cutoff_rad_s
+        return self._cutoff
+
+    @property
+    def friction(self) -> FrictionModel:
+        """The nominal friction removed from the input (4.4)."""
+        return self._friction
+
+    @friction.setter
+    def friction(self, friction: FrictionModel) -> None:
+        self._friction = friction
+        self._coulomb = friction.coulomb_n
+        self._viscous = friction.viscous_n_s_per_m
+        self._smoothing = friction.smoothing_velocity_m_s
 
     def update(self, applied_force_n: float, velocity_m_s: float) -> float:
         """One period → external force estimate f̂ (N), positive when pressing outward."""
         g_v = self._gain * velocity_m_s
-        u = applied_force_n + g_v - self.friction.force(velocity_m_s)
-        return self._filter.update(u) - g_v
+        friction = (  # FrictionModel.force, term for term
+            self._coulomb * _tanh(velocity_m_s / self._smoothing) + self._viscous * velocity_m_s
+        )
+        u = applied_force_n + g_v - friction
+        y = self._y
+        y = self._y = y + self._alpha * (u - y)
+        return y - g_v
 
     def reset(self, velocity_m_s: float = 0.0) -> None:
         """Restart with zero force estimate at the given velocity."""
-        self._filter.y = self._gain * velocity_m_s
+        self._y = self._gain * velocity_m_s

@@ -21,65 +21,71 @@ from __future__ import annotations
 import math
 
 from teleop_core.control.bilateral import MotionGains
-from teleop_core.control.observers import FirstOrderLowPass
 from teleop_core.errors import ConfigError
+
+_exp, _isfinite = math.exp, math.isfinite
 
 
 class _ModelHistory:
-    """Fixed-capacity ring of (t, q, v), monotonic in t, with interpolated look-up."""
+    """The last `capacity` samples (t, q, v), non-decreasing in t, with interpolated look-up.
 
-    __slots__ = ("_cursor", "_n", "_q", "_size", "_start", "_t", "_v")
+    Samples are appended to plain lists; once `capacity` samples have been forgotten at the
+    front they are deleted in one block (amortised O(1)).
+    """
+
+    __slots__ = ("_cursor", "_n", "_q", "_start", "_t", "_v")
 
     def __init__(self, capacity: int) -> None:
         self._n = capacity
-        self._t = [0.0] * capacity
-        self._q = [0.0] * capacity
-        self._v = [0.0] * capacity
+        self._t: list[float] = []
+        self._q: list[float] = []
+        self._v: list[float] = []
         self._start = 0
-        self._size = 0
+        """Index of the oldest stored sample."""
         self._cursor = 0
+        """Index of the previous look-up's hit: look-ups come in nearly increasing t."""
 
     def clear(self) -> None:
-        self._start = 0
-        self._size = 0
-        self._cursor = 0
+        self._t.clear()
+        self._q.clear()
+        self._v.clear()
+        self._start = self._cursor = 0
 
     def append(self, t: float, q: float, v: float) -> None:
-        if self._size < self._n:
-            i = (self._start + self._size) % self._n
-            self._size += 1
-        else:
-            i = self._start
-            self._start = (self._start + 1) % self._n
-            self._cursor = max(0, self._cursor - 1)
-        self._t[i] = t
-        self._q[i] = q
-        self._v[i] = v
+        ts = self._t
+        if len(ts) - self._start == self._n:  # full: forget the oldest
+            start = self._start + 1
+            if start == self._n:
+                del ts[:start], self._q[:start], self._v[:start]
+                self._cursor = max(0, self._cursor - start)
+                start = 0
+            self._start = start
+        ts.append(t)
+        self._q.append(q)
+        self._v.append(v)
 
     def at(self, t: float) -> tuple[float, float] | None:
-        """Model (q, v) at time t, linearly interpolated; None outside the stored span.
-
-        Look-ups come in nearly increasing t, so the search starts from the previous hit.
-        """
-        size = self._size
-        if size < 2:
+        """Model (q, v) at time t, linearly interpolated; None outside the stored span."""
+        ts, start = self._t, self._start
+        end = len(ts)
+        if end - start < 2 or t < ts[start] or t > ts[end - 1]:
             return None
-        n, start, ts = self._n, self._start, self._t
-        if t < ts[start] or t > ts[(start + size - 1) % n]:
-            return None
-        lo = self._cursor if self._cursor < size - 1 else size - 2
-        while lo > 0 and ts[(start + lo) % n] > t:
-            lo -= 1
-        while lo < size - 2 and ts[(start + lo + 1) % n] <= t:
-            lo += 1
-        self._cursor = lo
-        i, j = (start + lo) % n, (start + lo + 1) % n
+        # The last sample at or before t, short of the newest; searched from the previous hit.
+        i = self._cursor
+        if i < start:
+            i = start
+        elif i > end - 2:
+            i = end - 2
+        while i > start and ts[i] > t:
+            i -= 1
+        while i < end - 2 and ts[i + 1] <= t:
+            i += 1
+        self._cursor = i
+        j = i + 1
         span = ts[j] - ts[i]
         w = (t - ts[i]) / span if span > 0.0 else 0.0
-        return (
-            self._q[i] + w * (self._q[j] - self._q[i]),
-            self._v[i] + w * (self._v[j] - self._v[i]),
-        )
+        q, v = self._q, self._v
+        return q[i] + w * (q[j] - q[i]), v[i] + w * (v[j] - v[i])
 
 
 class ObserverPredictor:
@@ -94,10 +100,16 @@ class ObserverPredictor:
     ) -> None:
         if not (math.isfinite(history_s) and history_s > 0.0):
             raise ConfigError(f"history_s must be positive, got {history_s!r}")
+        for name, value in (("dt", dt), ("cutoff_rad_s", cutoff_rad_s)):
+            if not (math.isfinite(value) and value > 0.0):
+                raise ConfigError(f"{name} must be a finite positive number, got {value!r}")
         self.dt = dt
         self.gains = gains
-        self._error_q = FirstOrderLowPass(cutoff_rad_s, dt)
-        self._error_v = FirstOrderLowPass(cutoff_rad_s, dt)
+        self._cutoff = float(cutoff_rad_s)
+        self._error_q = self._error_v = 0.0
+        """Filtered model error ê of position (m) and velocity (m/s)."""
+        self._alpha_elapsed = self._alpha = 0.0
+        """Last measurement interval Δt (s) and its filter gain 1 − exp(−g_nw Δt)."""
         self._history = _ModelHistory(max(2, math.ceil(history_s / dt) + 1))
         self.q_model = 0.0
         self.v_model = 0.0
@@ -109,7 +121,7 @@ class ObserverPredictor:
         """(Re)start the model at a measured slave state; forget history and error."""
         self.q_model, self.v_model = q, v
         self._history.clear()
-        self._error_q.y = self._error_v.y = 0.0
+        self._error_q = self._error_v = 0.0
         self._have_error = False
         self._last_meas_stamp = -math.inf
         self.started = True
@@ -120,31 +132,38 @@ class ObserverPredictor:
         The model sees exactly what the slave will apply: the commanded acceleration plus the
         convergence terms toward the commanded master state (4.25).
         """
-        self._history.append(t, self.q_model, self.v_model)
-        a = acceleration_ref + self.gains.convergence(
-            q_target, v_target, self.q_model, self.v_model
-        )
-        self.v_model += a * self.dt
-        self.q_model += self.v_model * self.dt
+        q, v, dt = self.q_model, self.v_model, self.dt
+        self._history.append(t, q, v)
+        v += (acceleration_ref + self.gains.convergence(q_target, v_target, q, v)) * dt
+        self.v_model = v
+        self.q_model = q + v * dt
 
     def correct(self, q_meas: float, v_meas: float, meas_stamp: float, echo_stamp: float) -> bool:
-        """Fuse a delayed measurement; returns False when it cannot be matched to the model."""
-        if not math.isfinite(echo_stamp):
+        """Fuse a delayed measurement; returns False when it cannot be matched to the model.
+
+        ê ← ê + (1 − exp(−g_nw Δt))(e − ê) over the interval Δt since the previous measurement.
+        """
+        if not _isfinite(echo_stamp):
             return False
         model = self._history.at(echo_stamp)
         if model is None:
             return False
         e_q, e_v = q_meas - model[0], v_meas - model[1]
         if not self._have_error:
-            self._error_q.y, self._error_v.y = e_q, e_v
+            self._error_q, self._error_v = e_q, e_v
             self._have_error = True
         else:
             elapsed = meas_stamp - self._last_meas_stamp
-            self._error_q.update_dt(e_q, elapsed)
-            self._error_v.update_dt(e_v, elapsed)
+            if elapsed > 0.0:
+                if elapsed != self._alpha_elapsed:
+                    self._alpha_elapsed = elapsed
+                    self._alpha = 1.0 - _exp(-self._cutoff * elapsed)
+                alpha = self._alpha
+                self._error_q += alpha * (e_q - self._error_q)
+                self._error_v += alpha * (e_v - self._error_v)
         self._last_meas_stamp = meas_stamp
         return True
 
     def prediction(self) -> tuple[float, float]:
         """(q̂_s, q̂̇_s) at the current master time (4.21)."""
-        return self.q_model + self._error_q.y, self.v_model + self._error_v.y
+        return self.q_model + self._error_q, self.v_model + self._error_v
