@@ -33,6 +33,16 @@ from teleop_core.samples import EnvironmentEstimate
 _isfinite = math.isfinite
 
 
+DEFAULT_PARAMETER_LIMITS: Mapping[str, float] = {
+    "stiffness": 2e5,
+    "damping": 200.0,
+    "mass": 2.0,
+    "hardening": 1e12,
+}
+"""Plausibility bounds of rendered parameters (SI): three times the stiffest material of the
+simulator, a damping well above any material's, a mass far above the displaced mass."""
+
+
 @dataclass(frozen=True)
 class RenderingConfig:
     """How the master renders the estimate (SI units)."""
@@ -43,6 +53,11 @@ class RenderingConfig:
     smoothing_s: float = 0.05
     tank_initial_j: float = 0.002
     tank_max_j: float = 0.02
+    parameter_limits: Mapping[str, float] = field(
+        default_factory=lambda: dict(DEFAULT_PARAMETER_LIMITS)
+    )
+    """Upper bound per parameter name: estimates are clipped to it before rendering, so a
+    wound-up estimate (e.g. the damping after a long static contact) cannot be rendered."""
 
     def __post_init__(self) -> None:
         for name in ("smoothing_s", "tank_initial_j", "tank_max_j"):
@@ -70,8 +85,9 @@ class EstimatedEnvironment:
         self.tank_j = config.tank_initial_j
         self._last_time = math.nan
         self._gain_dt = self._gain_smoothing = self._gain = math.nan
-        self._last_penetration = 0.0
-        self._last_velocity = 0.0
+        self._last_position = 0.0
+        self._last_force = 0.0
+        self._last_stored = 0.0
         self.rejected = 0
         self.deferred_updates = 0
 
@@ -99,7 +115,11 @@ class EstimatedEnvironment:
         if not (all(map(math.isfinite, theta)) and math.isfinite(q_e)):
             self.rejected += 1
             return
-        self._target = list(theta)
+        limits = self.config.parameter_limits
+        self._target = [
+            min(value, limits.get(name, math.inf))
+            for name, value in zip(self.model.parameter_names, theta, strict=True)
+        ]
         self._target_q_e = q_e
         if not math.isfinite(self._q_e):  # first surface ever: nothing stored yet, take it
             self._smooth_q_e = self._q_e = q_e
@@ -135,30 +155,35 @@ class EstimatedEnvironment:
             self._q_e = self._smooth_q_e
             self.tank_j -= cost
         else:
+            # Take the share of the step the tank can pay (V is not linear in q_e, so check the
+            # actual cost); keep the rendered state when even that is too dear. The tank never
+            # goes negative.
             share = self.tank_j / cost if cost > 0.0 else 0.0
+            keep_theta, keep_q_e = theta[:], self._q_e
             for i in range(self._n):
                 theta[i] += share * (smooth[i] - theta[i])
             self._q_e += share * (self._smooth_q_e - self._q_e)
             pen = position - self._q_e
             stored_new = model.potential(theta, pen) if pen > 0.0 else 0.0
-            self.tank_j -= stored_new - stored
+            if stored_new - stored <= self.tank_j:
+                self.tank_j -= stored_new - stored
+            else:
+                theta[:] = keep_theta
+                self._q_e = keep_q_e
+                stored_new = stored
             self.deferred_updates += 1
         penetration = position - self._q_e  # stored_new is the potential at it
-        last = self._last_penetration
         f = model.force(theta, penetration, velocity) if penetration > 0.0 else 0.0
-        # Fill the tank with what the law dissipated over the last period at fixed θ:
-        # trapezoidal work minus the change of stored energy (exact for a pure spring).
+        # Fill the tank with what the law dissipated over the last period: the operator's work
+        # on the rendered environment (trapezoid over the forces actually rendered) minus the
+        # change of stored energy due to the motion at the previous parameters. Signed, so
+        # that rounding or an inconsistent velocity cannot mint energy.
         if dt > 0.0:
-            if last > 0.0:
-                f_last = model.force(theta, last, self._last_velocity)
-                stored_last = model.potential(theta, last)
-            else:
-                f_last = stored_last = 0.0
-            work = 0.5 * (f + f_last) * (penetration - last)
-            dissipated = work - (stored_new - stored_last)
-            tank = self.tank_j + (dissipated if dissipated > 0.0 else 0.0)
+            work = 0.5 * (f + self._last_force) * (position - self._last_position)
+            tank = self.tank_j + work - (stored - self._last_stored)
             max_j = self.config.tank_max_j
-            self.tank_j = tank if tank < max_j else max_j
-        self._last_penetration = penetration
-        self._last_velocity = velocity
+            self.tank_j = 0.0 if tank < 0.0 else tank if tank < max_j else max_j
+        self._last_position = position
+        self._last_force = f
+        self._last_stored = stored_new
         return f

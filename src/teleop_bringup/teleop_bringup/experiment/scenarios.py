@@ -112,6 +112,8 @@ SETTINGS = SettingTable(
         Setting("estimator.contact_threshold", 0.3, "contact detection threshold (N)",
                 1e-6, 100.0),
         Setting("estimator.force_lag", True, "match the RFOB lag in the regressors"),
+        Setting("estimator.contact_latch", "refined", "contact position: refined by a joint "
+                "affine fit, or the thesis' threshold crossing", choices=("refined", "crossing")),
         Setting("estimate_period", 0.01, "period of /slave/environment (s)", 0.0002, 1.0),
         Setting("rendering.smoothing", 0.05, "time constant of the rendered-θ update (s)",
                 0.0, 10.0),
@@ -182,6 +184,13 @@ SCENARIOS: dict[str, Scenario] = {
             {**_LOCAL_FEEDBACK, "material": "hard_sponge", "reference": "random",
              "frequency": 0.5},
         ),
+        Scenario(
+            "material-change",
+            "beyond the thesis: soft sponge turns into stiff rubber in mid-contact (6.3 s), "
+            "local force feedback, passivity layer on (compare --set passivity=off)",
+            {**_LOCAL_FEEDBACK, "material": "soft_sponge", "hard_material": "stiff_rubber",
+             "hard_start": 6.3, "reference": "cosine", "frequency": 0.5, "passivity": True},
+        ),
     )
 }
 
@@ -224,6 +233,7 @@ def _estimator(values: Mapping[str, Value], observers: ObserverConfig) -> Enviro
         window=window or None,
         contact_threshold_n=float(values["estimator.contact_threshold"]),
         force_lag_rad_s=observers.rfob_cutoff_rad_s if values["estimator.force_lag"] else None,
+        contact_latch=str(values["estimator.contact_latch"]),
     )
 
 
