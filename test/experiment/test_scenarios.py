@@ -12,8 +12,9 @@ from teleop_bringup.cli import main
 from teleop_bringup.experiment.metrics import compute_metrics
 from teleop_bringup.experiment.runner import run
 from teleop_bringup.experiment.scenarios import scenario
-from teleop_core import topics
 from teleop_core.bag.reader import bag_info, iter_joint_samples
+
+from teleop_core import topics
 
 
 def _metrics(name: str, *assignments: str) -> dict[str, object]:

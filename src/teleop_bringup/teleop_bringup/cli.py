@@ -17,6 +17,13 @@ from teleop_core.errors import TeleopError
 
 COMMANDS = {
     "experiment": "run a thesis scenario offline, in closed loop, faster than real time",
+    "sweep": "compare delay compensation: delay x force-feedback mode x passivity layer",
+    "bag": "record, play and inspect rosbag2 MCAP bags on the live ROS graph",
+    "graph": "start the live node graph of a config (one process per node) and run it",
+    "demo": "run the live graph in simulation, record it, print its metrics and figures",
+    "estimate": "estimate the environment (contact model + RLS) offline from a bag",
+    "dataset": "simulate estimation data sets as bags (table 6.1, the 6.2.4 experiments)",
+    "compare": "compare contact models × estimators over a data set (and the LSTM baseline)",
 }
 """Subcommand → one-line help; the module `teleop_bringup.commands.<name>` implements it."""
 

@@ -19,7 +19,6 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
-
 from teleop_bringup.experiment.metrics import compute_metrics
 from teleop_bringup.experiment.runner import run
 from teleop_bringup.experiment.scenarios import scenario
