@@ -10,6 +10,7 @@ the graph is connected, the topology that counts as connected, and the time mode
     params: [default.params.yaml]
     processes:                  # nice (optional, 0-19): lower priority, e.g. the estimator
       - {name: master_sim, executable: teleop_sim_node, node: /master/sim, priority: 30}
+      - {name: drive, executable: teleop_emulated_drive, node: /sim, args: [--operator]}
     start: [/master/sim]
     realtime: true              # SCHED_FIFO at each process's `priority`, where permitted
     expect: {/master/device/state: [1, 1]}   # topic: [publishers, subscribers] at least
@@ -121,6 +122,8 @@ class ProcessSpec:
     the real-time chain, e.g. for the estimator, whose output is decimated)."""
     priority: int = 0
     """SCHED_FIFO priority (1-99) when the graph runs real-time scheduling; 0: normal."""
+    args: tuple[str, ...] = ()
+    """Program arguments before `--ros-args` (e.g. the options of `teleop_emulated_drive`)."""
 
     @property
     def namespace(self) -> str:
@@ -229,12 +232,16 @@ def load_config(name_or_file: str | Path, _seen: tuple[Path, ...] = ()) -> Graph
                 raise ConfigError(f"graph config {path}: priority must be an integer in "
                                   "[0, 99]")
             node = str(entry["node"])
+            args = entry.get("args", [])
+            if not (isinstance(args, list) and all(isinstance(a, str) for a in args)):
+                raise ConfigError(f"graph config {path}: args of {node} must be a list of "
+                                  "strings")
             if not node.startswith("/") or node.endswith("/"):
                 raise ConfigError(f"graph config {path}: node {node!r} must be /ns/name")
             specs.append(ProcessSpec(
                 str(entry["name"]), str(entry["executable"]), node,
                 tuple(_params_file(path, n) for n in _strings(path, entry, "params")), nice,
-                priority))
+                priority, tuple(args)))
         processes = tuple(specs)
     names = [p.name for p in processes]
     if not processes or len(set(names)) != len(names):
@@ -516,7 +523,7 @@ class Graph:
 
     def argv(self, spec: ProcessSpec, extra: Mapping[str, Any] | None = None) -> list[str]:
         """The command line of one process."""
-        argv = [_executable(spec.executable), "--ros-args",
+        argv = [_executable(spec.executable), *spec.args, "--ros-args",
                 "-r", f"__ns:={spec.namespace}", "-r", f"__node:={spec.basename}"]
         for f in (*self.config.params, *spec.params):
             argv += ["--params-file", str(f)]

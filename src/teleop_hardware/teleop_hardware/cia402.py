@@ -266,6 +266,11 @@ class DriveClient:
         network = open_network(self._bus)
         od = canopen.import_od(cfg.eds_path, cfg.node_id)
         node = BaseNode402(cfg.node_id, od)  # type: ignore[no-untyped-call]
+        # canopen's state-change timeouts (0.4-0.8 s) are tight for a loaded host or a slow
+        # bus; a drive that really does not follow still fails, only later.
+        node.TIMEOUT_SWITCH_STATE_FINAL = 3.0
+        node.TIMEOUT_SWITCH_STATE_SINGLE = 1.5
+        node.TIMEOUT_RESET_FAULT = 1.5
         network.add_node(node)
         node.nmt.add_heartbeat_callback(self._on_heartbeat)
         node.emcy.add_callback(self._on_emcy)

@@ -17,15 +17,20 @@ Quick stop (QUICK STOP ACTIVE) removes the torque at once and stays there (optio
 with an instant ramp). `inject_fault` raises an EMCY and enters FAULT; a rising edge of
 controlword bit 7 resets it (EMCY "error reset"). `stop_heartbeat` silences the heartbeat.
 `main` runs one drive as its own process on a bus (console script `teleop_emulated_drive`).
+Given `--ros-args` it is also a ROS node (`teleop_graph`'s `can` config): the load runs on
+scenario time t = SYNC time − `epoch` (ROS parameter, like `teleop_sim_node`'s) and the drive
+publishes the ground truth its plant owns (`/master/sim/operator_force` with `--operator`,
+`/slave/sim/environment_force` with `--material`), stamped with the SYNC's receive time.
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 import signal
 import sys
 import threading
-from collections.abc import Sequence
+from collections.abc import Callable, Mapping, Sequence
 from types import FrameType, TracebackType
 from typing import Protocol
 
@@ -38,7 +43,7 @@ from teleop_core.errors import ConfigError, TeleopError
 from teleop_core.samples import JointSample
 from teleop_sim.environments import FreeSpace
 from teleop_sim.environments import material as build_material
-from teleop_sim.operators import ImpedanceOperator, Load, Sinusoid
+from teleop_sim.operators import Delayed, ImpedanceOperator, Load, Sinusoid
 from teleop_sim.plant import LinearMotor
 from teleop_sim.site import SimulatedDevice
 
@@ -72,6 +77,10 @@ SYNC_ID = 0x80
 """COB-ID of SYNC (0x1005 default; the emulation does not support changing it)."""
 NMT_START, NMT_RESET_NODE, NMT_RESET_COMMUNICATION, NMT_PRE_OPERATIONAL = 1, 129, 130, 128
 _ABORT_VALUE_RANGE = 0x06090030
+REFERENCES = ("sinusoid", "cosine")
+"""Operator references: A sin(2πft), or A(1 − cos 2πft) from rest (`teleop_sim_node`'s)."""
+SyncHook = Callable[[float], None]
+"""Called at each SYNC in NMT OPERATIONAL, before the drive latches: the SYNC's timestamp (s)."""
 
 
 class Reading(Protocol):
@@ -109,8 +118,10 @@ class EmulatedDrive:
         node_id: int = 1,
         scaling: DriveScaling | None = None,
         eds_path: str = EDS_PATH,
+        on_sync: SyncHook | None = None,
     ) -> None:
-        """Build the node (not yet on a bus); `scaling` converts the plant's SI values."""
+        """Build the node (not yet on a bus); `scaling` converts the plant's SI values;
+        `on_sync` sees every SYNC the drive acts on (ground truth, scenario time)."""
         if not 1 <= node_id <= 127:
             raise ConfigError(f"node_id must be in 1..127, got {node_id}")
         self._plant = plant
@@ -127,6 +138,7 @@ class EmulatedDrive:
         self._network: canopen.Network | None = None
         self._owns_network = False
         self._node_id = node_id
+        self._on_sync_hook = on_sync
         self._node.add_write_callback(self._on_write)  # type: ignore[no-untyped-call]
         for rpdo in pdo_maps(self._node.rpdo):
             rpdo.add_callback(self._on_rpdo)
@@ -142,9 +154,10 @@ class EmulatedDrive:
         *,
         node_id: int = 1,
         scaling: DriveScaling | None = None,
+        on_sync: SyncHook | None = None,
     ) -> EmulatedDrive:
         """A drive on its own connection to `bus`, booted (DriveError if the bus fails)."""
-        drive = cls(plant, node_id=node_id, scaling=scaling)
+        drive = cls(plant, node_id=node_id, scaling=scaling, on_sync=on_sync)
         network = open_network(bus)
         drive._owns_network = True
         drive.attach(network)
@@ -360,11 +373,13 @@ class EmulatedDrive:
         return applied * self._get(MOTOR_RATED_TORQUE) / 1e6
 
     def _on_sync(self, can_id: int, data: bytearray, timestamp: float) -> None:
-        del can_id, data, timestamp
+        del can_id, data
         with self._lock:
             if self._network is None or self._node.nmt.state != "OPERATIONAL":
                 return
             self._syncs += 1
+            if self._on_sync_hook is not None:
+                self._on_sync_hook(timestamp)
             self._publish_actuals()
             for tpdo in pdo_maps(self._node.tpdo):
                 every = tpdo.trans_type
@@ -379,19 +394,113 @@ class EmulatedDrive:
             self._reading = self._plant.advance(force, self._get(CYCLE_PERIOD) * 1e-6)
 
 
+class ScenarioClock:
+    """Shifts the time the load sees from plant time to scenario time: t + `offset` (s)."""
+
+    __slots__ = ("inner", "offset")
+
+    def __init__(self, inner: Load) -> None:
+        self.inner = inner
+        self.offset = 0.0
+
+    def force(self, t: float, position: float, velocity: float) -> float:
+        """The inner load's force (N) at scenario time t + offset."""
+        return self.inner.force(t + self.offset, position, velocity)
+
+
 def build_plant(
-    material: str | None, contact_position_m: float, operator: bool, seed: int
+    material: str | None, contact_position_m: float, operator: bool, seed: int, *,
+    reference: str = "sinusoid", motion_start_s: float = 0.0,
 ) -> SimulatedDevice:
-    """A `SimulatedDevice` on an LM2070 at 5 kHz with the load the options ask for."""
+    """A `SimulatedDevice` on an LM2070 at 5 kHz with the load the options ask for, behind a
+    `ScenarioClock` (offset 0: the load runs on plant time). The operator tracks a 1 cm,
+    0.5 Hz `reference` (`REFERENCES`) that starts at `motion_start_s` (s)."""
     load: Load
     if operator:
-        load = ImpedanceOperator(Sinusoid(amplitude=0.01, frequency_hz=0.5))
+        if reference not in REFERENCES:
+            raise ConfigError(f"reference must be one of {', '.join(REFERENCES)}, "
+                              f"got {reference!r}")
+        motion = (Sinusoid(amplitude=0.01, frequency_hz=0.5) if reference == "sinusoid" else
+                  Sinusoid(0.01, 0.5, offset=0.01, phase=-0.5 * math.pi))
+        load = ImpedanceOperator(Delayed(motion, motion_start_s))
     elif material is not None:
         load = build_material(material, contact_position_m)
     else:
         load = FreeSpace()
     motor = LinearMotor(rng=np.random.default_rng(seed))
-    return SimulatedDevice(motor, load)
+    return SimulatedDevice(motor, ScenarioClock(load))
+
+
+def _run_ros_node(args: argparse.Namespace, bus: BusConfig, argv: Sequence[str]) -> int:
+    """The drive as ROS node: `epoch` parameter, ground-truth WrenchStamped per SYNC."""
+    # rclpy only when asked for: the drive itself stays ROS-free.
+    from geometry_msgs.msg import WrenchStamped  # noqa: PLC0415
+    from rclpy.node import Node  # noqa: PLC0415
+    from teleop_core.contract import EVENT_QOS  # noqa: PLC0415
+    from teleop_core.node_runtime import (  # noqa: PLC0415
+        EvaluationPublisher,
+        Param,
+        Parameters,
+        Value,
+        Wake,
+        encode_wrench,
+        run,
+    )
+
+    from teleop_core import topics  # noqa: PLC0415
+
+    program = "teleop_emulated_drive"
+
+    class DriveNode(Node):
+        """The ROS side of one emulated drive: scenario clock and ground truth."""
+
+        def __init__(self) -> None:
+            super().__init__(program)
+            self.plant = plant = build_plant(
+                args.material, args.contact_position, args.operator, args.seed,
+                reference=args.reference, motion_start_s=args.motion_start)
+            assert isinstance(plant.load, ScenarioClock)
+            self.clock = plant.load
+            self.params = Parameters(self, [Param(
+                "epoch", 0.0, "ROS time (s) of scenario time 0; 0: the drive's first SYNC",
+                0.0)], apply=self._apply)
+            self.epoch = self.params.get_float("epoch")
+            self.first = math.nan
+            self.joint = "master" if args.operator else "slave"
+            self.topic = topics.MASTER_SIM_OPERATOR_FORCE if args.operator else (
+                topics.SLAVE_SIM_ENVIRONMENT_FORCE)
+            self.truth = EvaluationPublisher(
+                self.create_publisher(WrenchStamped, self.topic, EVENT_QOS))
+            self.drive = EmulatedDrive.on_bus(plant, bus, node_id=args.node_id,
+                                              on_sync=self.on_sync)
+
+        def _apply(self, changed: Mapping[str, Value]) -> None:
+            if "epoch" in changed:
+                self.epoch = self.params.get_float("epoch")
+
+        def on_sync(self, stamp: float) -> None:
+            """Scenario time for the coming period; the true force (N) at this SYNC."""
+            plant_time = self.plant.motor.time_s
+            if math.isnan(self.first):
+                self.first = stamp - plant_time
+            base = self.epoch if self.epoch > 0.0 else self.first
+            self.clock.offset = stamp - base - plant_time
+            if self.truth.wanted:
+                self.truth.publish(encode_wrench(stamp, self.plant.external_force_n,
+                                                 self.joint))
+
+        def destroy_node(self) -> None:
+            """Leave the bus, then go."""
+            self.drive.close()
+            super().destroy_node()  # type: ignore[no-untyped-call]
+
+    def build() -> tuple[Node, Wake | None]:
+        node = DriveNode()
+        print(f"{program}: node {node.drive.node_id} on {bus}, ground truth on {node.topic}",
+              flush=True)
+        return node, None
+
+    return run(program, build, argv)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -415,13 +524,26 @@ def main(argv: Sequence[str] | None = None) -> int:
     load.add_argument("--material", help="slave site: environment preset of teleop_sim")
     load.add_argument(
         "--operator", action="store_true",
-        help="master site: an impedance operator tracking a 1 cm, 0.5 Hz sinusoid",
+        help="master site: an impedance operator tracking a 1 cm, 0.5 Hz reference",
     )
+    parser.add_argument("--reference", choices=REFERENCES, default="sinusoid",
+                        help="operator reference: A sin(2πft), or A(1 − cos 2πft) from rest")
+    parser.add_argument("--motion-start", type=float, default=0.0,
+                        help="scenario time the operator starts to move (s)")
     parser.add_argument(
         "--contact-position", type=float, default=0.01, help="environment surface (m)"
     )
     parser.add_argument("--seed", type=int, default=0, help="simulator noise seed")
-    args = parser.parse_args(argv)
+    full = list(sys.argv[1:] if argv is None else argv)
+    ros = "--ros-args" in full
+    args = parser.parse_args(full[:full.index("--ros-args")] if ros else full)
+    if ros:
+        try:
+            bus = BusConfig(args.interface, args.channel, args.bitrate, args.port)
+        except TeleopError as exc:
+            print(f"teleop_emulated_drive: {exc}", file=sys.stderr)
+            return 2
+        return _run_ros_node(args, bus, [sys.argv[0], *full])
     stop = threading.Event()
 
     def _stop(signum: int, frame: FrameType | None) -> None:
@@ -432,7 +554,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     signal.signal(signal.SIGTERM, _stop)
     try:
         bus = BusConfig(args.interface, args.channel, args.bitrate, args.port)
-        plant = build_plant(args.material, args.contact_position, args.operator, args.seed)
+        plant = build_plant(args.material, args.contact_position, args.operator, args.seed,
+                            reference=args.reference, motion_start_s=args.motion_start)
         drive = EmulatedDrive.on_bus(plant, bus, node_id=args.node_id)
     except TeleopError as exc:
         print(f"teleop_emulated_drive: {exc}", file=sys.stderr)

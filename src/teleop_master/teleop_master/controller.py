@@ -190,7 +190,9 @@ class MasterController:
         if cfg.mode is _BILATERAL:
             a_m, a_s = bilateral_accelerations(cfg.bilateral, q_m, v_m, f_m, q_s, v_s, f_s)
             if self.passivity is not None:
-                a_m += self.passivity.update(-f_m, v_m) / cfg.nominal.mass_kg
+                # The damping force enters the master's half of the common mode, as a force the
+                # operator is to feel (through the force servo), not the slave's.
+                a_m += 0.5 * cfg.bilateral.force_gain * self.passivity.update(-f_m, v_m)
             u = acceleration.command(a_m, v_m)
         else:
             a_s = cfg.motion.pd(q_m, v_m, q_s, v_s)

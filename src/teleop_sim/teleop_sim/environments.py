@@ -161,6 +161,25 @@ class ScheduledEnvironment:
         return self._envs[bisect_right(self._starts, t)].force(t, position, velocity)
 
 
+class LayeredEnvironment:
+    """Materials in parallel, each with its own surface: e.g. a soft sponge glued on a stiff
+    rubber pad that the device reaches only after compressing the sponge by some millimetres.
+    The force is the sum of the layers' (each unilateral), so a change of material happens in
+    mid-contact without the environment itself injecting energy (unlike a timed switch)."""
+
+    __slots__ = ("_layers",)
+
+    def __init__(self, layers: Sequence[Environment]) -> None:
+        """At least one layer."""
+        if not layers:
+            raise ConfigError("LayeredEnvironment needs at least one layer")
+        self._layers = tuple(layers)
+
+    def force(self, t: float, position: float, velocity: float) -> float:
+        """Sum of the layers' forces (N, ≥ 0)."""
+        return sum(layer.force(t, position, velocity) for layer in self._layers)
+
+
 ContactModel = Literal["kelvin_voigt", "hunt_crossley"]
 
 

@@ -45,6 +45,7 @@ from teleop_sim.environments import (
     MATERIALS,
     Environment,
     FreeSpace,
+    LayeredEnvironment,
     ScheduledEnvironment,
     material,
 )
@@ -90,6 +91,10 @@ SETTINGS = SettingTable(
         Setting("contact_position", 0.015, "environment surface position q_e (m)", -0.04, 0.04),
         Setting("contact_start", 3.0, "time the environment appears (s)", 0.0, 600.0),
         Setting("hard_start", 6.0, "time hard_material replaces material (s)", 0.0, 600.0),
+        Setting("backing_material", "", "material behind `material`, reached in mid-contact "
+                "('' none)", choices=("", *MATERIALS)),
+        Setting("backing_depth", 0.004, "depth of the backing surface behind q_e (m)",
+                0.0, 0.04),
         Setting("reference", "cosine", "operator reference: A(1-cos), repeated steps 0→2A, "
                 "or band-limited random around A", choices=("cosine", "steps", "random")),
         Setting("motion_start", 1.0, "time the operator starts to move (s)", 0.0, 600.0),
@@ -186,10 +191,11 @@ SCENARIOS: dict[str, Scenario] = {
         ),
         Scenario(
             "material-change",
-            "beyond the thesis: soft sponge turns into stiff rubber in mid-contact (6.3 s), "
-            "local force feedback, passivity layer on (compare --set passivity=off)",
-            {**_LOCAL_FEEDBACK, "material": "soft_sponge", "hard_material": "stiff_rubber",
-             "hard_start": 6.3, "reference": "cosine", "frequency": 0.5, "passivity": True},
+            "beyond the thesis: soft sponge on stiff rubber, reached in mid-contact 4 mm below "
+            "the surface; local force feedback, passivity layer on (compare --set passivity=off)",
+            {**_LOCAL_FEEDBACK, "material": "soft_sponge", "backing_material": "stiff_rubber",
+             "backing_depth": 0.004, "reference": "cosine", "frequency": 0.5,
+             "passivity": True},
         ),
     )
 }
@@ -240,7 +246,11 @@ def _estimator(values: Mapping[str, Value], observers: ObserverConfig) -> Enviro
 def _environment(values: Mapping[str, Value]) -> Environment:
     q_e = float(values["contact_position"])
     start = float(values["contact_start"])
-    segments: list[tuple[float, Environment]] = [(start, material(str(values["material"]), q_e))]
+    surface = material(str(values["material"]), q_e)
+    if values["backing_material"]:
+        backing = material(str(values["backing_material"]), q_e + float(values["backing_depth"]))
+        surface = LayeredEnvironment([surface, backing])
+    segments: list[tuple[float, Environment]] = [(start, surface)]
     if start > 0.0:
         segments.insert(0, (0.0, FreeSpace()))
     if values["hard_material"]:

@@ -1,0 +1,33 @@
+# The `default` graph with both simulated device nodes replaced by the CAN path
+# (docs/hardware.md, "Full graph through CAN"): per site an emulated CiA 402 drive
+# (`teleop_emulated_drive`: the same LM2070 plant simulator and the same operator / material as
+# the default config's sim nodes) on its own udp_multicast bus, and a `teleop_hardware_node`
+# (CANopen master, CST at 1 kHz, autostart) publishing the same device topics.
+# udp_multicast buses are separated by UDP port, not by group: one port per site.
+# The drives are ROS nodes named like the sim nodes (/master/sim, /slave/sim): they take the
+# scenario `epoch` and publish the ground-truth forces, so `start`, `expect` and `record` are
+# those of `default`. Everything else (controllers, estimator, channel, params) is `default`.
+description: "the default graph through CANopen: emulated CiA 402 drives on udp_multicast"
+extends: default
+params: [can.params.yaml]
+processes:
+  - name: master_drive
+    executable: teleop_emulated_drive
+    node: /master/sim
+    args: [--node-id, "1", --port, "43121", --operator, --reference, cosine,
+           --motion-start, "1.0", --seed, "1"]
+    priority: 30
+  - name: slave_drive
+    executable: teleop_emulated_drive
+    node: /slave/sim
+    args: [--node-id, "1", --port, "43122", --material, medium_sponge,
+           --contact-position, "0.01", --seed, "2"]
+    priority: 30
+  - {name: master_hardware, executable: teleop_hardware_node, node: /master/hardware,
+     priority: 30}
+  - {name: slave_hardware, executable: teleop_hardware_node, node: /slave/hardware,
+     priority: 30}
+  - {name: master, executable: teleop_master_node, node: /master/controller, priority: 25}
+  - {name: slave, executable: teleop_slave_node, node: /slave/controller, priority: 25}
+  - {name: estimator, executable: teleop_estimator_node, node: /slave/estimator, nice: 5}
+  - {name: channel, executable: teleop_channel_node, node: /channel, priority: 28}
