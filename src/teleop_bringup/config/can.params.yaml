@@ -1,7 +1,11 @@
 # Overrides of default.params.yaml for the `can` graph (applied after it): the CANopen masters
 # of the two sites. Each site is its own bus = its own udp_multicast port (the drive's --port
-# in can.yaml); the group is the default one. The watchdog (50 periods = 50 ms) and the
-# 1 kHz SYNC rate (from /** rate_hz) match the sim nodes' command_timeout and rate.
+# in can.yaml); the group is the default one. The 1 kHz SYNC rate comes from /** rate_hz.
+# The command watchdog is 250 periods (0.25 s), not the sim nodes' 50 ms: the hardware trip
+# latches (the sim node's timeout does not), and on two shared cores a controller stall of
+# more than 50 ms happens, which would end the run with a dead site. The
+# heartbeat timeout is 1 s instead of 0.3 s: while the eight processes start on two cores, a
+# drive's heartbeat can be late by more than 0.3 s, and the trip latches (docs/hardware.md).
 /master/hardware:
   ros__parameters:
     role: master
@@ -9,7 +13,8 @@
     can.interface: udp_multicast
     can.port: 43121
     node_id: 1
-    watchdog_periods: 50
+    watchdog_periods: 250
+    heartbeat_timeout_s: 1.0
 /slave/hardware:
   ros__parameters:
     role: slave
@@ -17,4 +22,5 @@
     can.interface: udp_multicast
     can.port: 43122
     node_id: 1
-    watchdog_periods: 50
+    watchdog_periods: 250
+    heartbeat_timeout_s: 1.0
