@@ -48,6 +48,9 @@ PARAMETERS: list[Param] = [
           0, 1_000_000, read_only=True, reason=RESTART),
     Param("contact_threshold", 0.3, "contact when the RFOB force exceeds this (N)", 1e-3,
           100.0, read_only=True, reason=RESTART),
+    Param("contact_latch", "crossing", "contact position q_e: the threshold crossing (thesis) "
+          "or refined by the model fit", choices=("crossing", "refined"), read_only=True,
+          reason=RESTART),
     Param("force_lag", 500.0, "RFOB bandwidth g_r for filter matching (rad/s; 0 = off)", 0.0,
           1e5, read_only=True, reason=RESTART),
     Param("publish_period", 0.01, "period of /slave/environment in sample time (s)", 1e-4,
@@ -72,6 +75,7 @@ class EstimatorNode(Node):
             window=window or None,
             contact_threshold_n=p.get_float("contact_threshold"),
             force_lag_rad_s=force_lag if force_lag > 0.0 else None,
+            contact_latch=p.get_str("contact_latch"),
         )
         self.period = p.get_float("publish_period")
         self.guard = StreamGuard()

@@ -13,6 +13,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import shutil
 import signal
 import sys
 from collections.abc import Iterable, Mapping, Sequence
@@ -197,7 +198,9 @@ def run(args: argparse.Namespace) -> int:
     setup = build_teleoperation(SCENARIO, values)
     bag = None if args.no_bag else args.out / export.BAG_DIR
     if bag is not None and bag.exists():
-        raise ConfigError(f"{bag} exists: remove it or choose another --out")
+        if not (bag / "metadata.yaml").is_file():
+            raise ConfigError(f"{bag} exists and is not a bag: remove it or choose another --out")
+        shutil.rmtree(bag)  # the previous demo's recording: a rerun replaces it
     args.out.mkdir(parents=True, exist_ok=True)
     signal.signal(signal.SIGTERM, _terminate)
     graph = Graph(config, domain_id=args.domain_id, run_dir=args.out / "logs", record=bag,
