@@ -57,6 +57,10 @@ MIN_RECORDED = 0.9
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Arguments of `teleop demo`."""
+    parser.add_argument("--realtime", action="store_true",
+                        help="run the graph under SCHED_FIFO where permitted: tighter timing, but "
+                             "on two cores the (normal-priority) recorder then starves and the "
+                             "recording, hence the live metrics, are incomplete")
     parser.add_argument("--out", type=Path, default=Path("out/demo"),
                         help="output folder: bag/, metrics.json, responses.png "
                              "(default: out/demo)")
@@ -204,7 +208,8 @@ def run(args: argparse.Namespace) -> int:
     args.out.mkdir(parents=True, exist_ok=True)
     signal.signal(signal.SIGTERM, _terminate)
     graph = Graph(config, domain_id=args.domain_id, run_dir=args.out / "logs", record=bag,
-                  record_topics=RECORD_TOPICS)
+                  record_topics=RECORD_TOPICS,
+                  realtime=args.realtime)
     print(f"teleop demo: starting the {config.name} graph ({config.description})", flush=True)
     for note in graph.notes:
         print(f"teleop demo: note: {note}", file=sys.stderr)
