@@ -445,6 +445,7 @@ def test_play_pause_and_resume_services(graph: Graph, tmp_path: Path) -> None:
         assert not graph.trigger("resume").success  # not paused
     finally:
         player.finish(graph, 20.0)
+    graph.spin_until(lambda: len(got) >= 51, 3.0)  # the last sample may still be in flight
     assert _positions(got) == list(range(51))
 
 

@@ -125,6 +125,11 @@ def recording_qos(offers: Sequence[QoSProfile]) -> QoSProfile:
     )
 
 
+BEST_EFFORT_LINGER_S = 0.2
+"""Time the player waits before closing when it played best-effort topics: DDS has no ack to
+wait for, and a sample written just before the node is destroyed can otherwise be dropped."""
+
+
 def playback_qos(offers: Sequence[Qos]) -> QoSProfile:
     """The publisher QoS for recorded offers: best effort only if every recorded publisher
     was, transient-local only if every one was, keep-last with the largest known depth
@@ -838,9 +843,14 @@ def play(
                 if running:
                     pending = _opened(path, plan.keys(), begin_ns)
                     schedule.restart(time.monotonic())
+        best_effort = False
         for topic, output in outputs.items():  # the last reliable messages reach their readers
             if plan[topic][2].reliability == ReliabilityPolicy.RELIABLE:
                 output.publisher.wait_for_all_acked(Duration(seconds=ACK_TIMEOUT_S))
+            else:
+                best_effort = True
+        if best_effort:  # no acknowledgement to wait for: give the last writes time to leave
+            time.sleep(BEST_EFFORT_LINGER_S)
         summary.elapsed_s = time.monotonic() - started
     summary.late_p50_s = lateness.quantile(0.5)
     summary.late_p99_s = lateness.quantile(0.99)
