@@ -55,20 +55,18 @@ from teleop_sim.environments import (
     material,
 )
 from teleop_sim.operators import (
+    REFERENCE_KINDS,
     Delayed,
     ImpedanceOperator,
     Load,
-    RandomReference,
     Reference,
-    Sinusoid,
-    Steps,
+    operator_reference,
 )
 from teleop_sim.plant import LinearMotor
 from teleop_sim.site import SimulatedDevice
 
 NODE_NAME = "teleop_sim_node"
 ROLES = ("master", "slave")
-REFERENCES = ("cosine", "steps", "random")
 LOAD = "the load is built at start-up"
 
 PARAMETERS: list[Param] = [
@@ -95,7 +93,7 @@ PARAMETERS: list[Param] = [
     Param("joint", "", "joint name in the messages ('' = the role)", read_only=True,
           reason="names the messages"),
     Param("reference", "cosine", "master: operator reference: A(1-cos), repeated steps 0→2A, "
-          "or band-limited random around A", choices=REFERENCES, read_only=True, reason=LOAD),
+          "or band-limited random around A", choices=REFERENCE_KINDS, read_only=True, reason=LOAD),
     Param("amplitude", 0.01, "master: operator reference amplitude A (m)", 0.0, 0.02,
           read_only=True, reason=LOAD),
     Param("frequency", 0.5, "master: operator reference frequency (Hz)", 0.01, 10.0,
@@ -161,18 +159,8 @@ def _environment(p: Parameters) -> Environment:
 
 def _reference(p: Parameters, rng: np.random.Generator) -> Reference:
     """The operator's intended motion from rest at 0, as `teleop experiment` builds it."""
-    amplitude, frequency = p.get_float("amplitude"), p.get_float("frequency")
-    duration = p.get_float("reference_duration")
-    kind = p.get_str("reference")
-    if kind == "cosine":
-        return Sinusoid(amplitude, frequency, offset=amplitude, phase=-0.5 * math.pi)
-    if kind == "steps":
-        period = 1.0 / frequency
-        count = math.ceil(duration * frequency) + 1
-        levels = [(k * period + half, 2.0 * amplitude * (1 - i))
-                  for k in range(count) for i, half in enumerate((0.0, 0.5 * period))]
-        return Steps(levels, rise_time=min(0.2, 0.25 * period))
-    return RandomReference(amplitude, frequency, duration, rng, offset=amplitude)
+    return operator_reference(p.get_str("reference"), p.get_float("amplitude"),
+                              p.get_float("frequency"), p.get_float("reference_duration"), rng)
 
 
 def _operator(p: Parameters, rng: np.random.Generator) -> Load:

@@ -374,3 +374,29 @@ class ImpedanceOperator:
         f = self._k * (r - position) + self._b * (r_dot - velocity)
         fmax = self._fmax
         return -fmax if f > fmax else fmax if f < -fmax else -f
+
+
+REFERENCE_KINDS = ("cosine", "steps", "random")
+"""Names of the operator motions `operator_reference` builds."""
+
+
+def operator_reference(
+    kind: str, amplitude: float, frequency_hz: float, duration_s: float, rng: np.random.Generator
+) -> Reference:
+    """The operator's intended motion from rest at 0 (shift it with `Delayed`).
+
+    ``cosine``: A(1 − cos 2πft); ``steps``: repeated raised-cosine steps 0 → 2A → 0 of period
+    1/f; ``random``: band-limited random motion around A of bandwidth f over `duration_s`.
+    The scenarios of `teleop experiment` and the sim node both build their operator with it.
+    """
+    if kind == "cosine":
+        return Sinusoid(amplitude, frequency_hz, offset=amplitude, phase=-0.5 * math.pi)
+    if kind == "steps":
+        period = 1.0 / _positive("frequency_hz", frequency_hz)
+        count = math.ceil(duration_s * frequency_hz) + 1
+        levels = [(k * period + half, 2.0 * amplitude * (1 - i))
+                  for k in range(count) for i, half in enumerate((0.0, 0.5 * period))]
+        return Steps(levels, rise_time=min(0.2, 0.25 * period))
+    if kind == "random":
+        return RandomReference(amplitude, frequency_hz, duration_s, rng, offset=amplitude)
+    raise ConfigError(f"unknown reference {kind!r}; known: {', '.join(REFERENCE_KINDS)}")

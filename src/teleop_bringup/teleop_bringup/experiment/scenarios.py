@@ -50,12 +50,11 @@ from teleop_sim.environments import (
     material,
 )
 from teleop_sim.operators import (
+    REFERENCE_KINDS,
     Delayed,
     ImpedanceOperator,
-    RandomReference,
     Reference,
-    Sinusoid,
-    Steps,
+    operator_reference,
 )
 from teleop_sim.plant import LinearMotor
 from teleop_sim.site import SimulatedDevice
@@ -96,7 +95,7 @@ SETTINGS = SettingTable(
         Setting("backing_depth", 0.004, "depth of the backing surface behind q_e (m)",
                 0.0, 0.04),
         Setting("reference", "cosine", "operator reference: A(1-cos), repeated steps 0→2A, "
-                "or band-limited random around A", choices=("cosine", "steps", "random")),
+                "or band-limited random around A", choices=REFERENCE_KINDS),
         Setting("motion_start", 1.0, "time the operator starts to move (s)", 0.0, 600.0),
         Setting("amplitude", 0.01, "operator reference amplitude A (m): q_ref = A(1-cos)",
                 0.0, 0.02),
@@ -217,17 +216,8 @@ def _gains(
 
 def _reference(values: Mapping[str, Value], rng: np.random.Generator) -> Reference:
     """The operator's intended motion, starting at rest at 0 (before the Delayed shift)."""
-    amplitude, frequency = float(values["amplitude"]), float(values["frequency"])
-    kind = str(values["reference"])
-    if kind == "cosine":
-        return Sinusoid(amplitude, frequency, offset=amplitude, phase=-0.5 * math.pi)
-    if kind == "steps":
-        period = 1.0 / frequency
-        count = math.ceil(float(values["duration"]) * frequency) + 1
-        levels = [(k * period + half, 2.0 * amplitude * (1 - i))
-                  for k in range(count) for i, half in enumerate((0.0, 0.5 * period))]
-        return Steps(levels, rise_time=min(0.2, 0.25 * period))
-    return RandomReference(amplitude, frequency, float(values["duration"]), rng, offset=amplitude)
+    return operator_reference(str(values["reference"]), float(values["amplitude"]),
+                              float(values["frequency"]), float(values["duration"]), rng)
 
 
 def _estimator(values: Mapping[str, Value], observers: ObserverConfig) -> EnvironmentEstimator:
