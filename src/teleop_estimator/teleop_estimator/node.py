@@ -48,7 +48,7 @@ PARAMETERS: list[Param] = [
           0, 1_000_000, read_only=True, reason=RESTART),
     Param("contact_threshold", 0.3, "contact when the RFOB force exceeds this (N)", 1e-3,
           100.0, read_only=True, reason=RESTART),
-    Param("contact_latch", "crossing", "contact position q_e: the threshold crossing (thesis) "
+    Param("contact_latch", "refined", "contact position q_e: the threshold crossing (thesis) "
           "or refined by the model fit", choices=("crossing", "refined"), read_only=True,
           reason=RESTART),
     Param("force_lag", 500.0, "RFOB bandwidth g_r for filter matching (rad/s; 0 = off)", 0.0,
