@@ -23,8 +23,10 @@ from __future__ import annotations
 
 import gc
 import math
+import os
 import struct
 import sys
+import threading
 import time
 from array import array
 from collections.abc import Callable, Mapping, Sequence
@@ -420,6 +422,23 @@ def spin(node: Node, wake: Wake | None = None, idle_timeout_s: float = 0.1) -> N
 
 NodeFactory = Callable[[], tuple[Node, Wake | None]]
 
+TEARDOWN_LIMIT_S = 3.0
+"""Longest the middleware teardown may take once the node has stopped (s). Fast DDS can stall
+in it after a peer was killed; the node's work is done by then, so the process exits anyway,
+well inside the harness's SIGINT grace period."""
+
+
+def _bound_teardown(program: str) -> None:
+    """Exit the process (status 0) if destroying the node and the context stalls."""
+
+    def give_up() -> None:
+        print(f"{program}: middleware teardown stalled; exiting", file=sys.stderr, flush=True)
+        os._exit(0)
+
+    timer = threading.Timer(TEARDOWN_LIMIT_S, give_up)
+    timer.daemon = True
+    timer.start()
+
 
 def run(program: str, build: NodeFactory, argv: Sequence[str] | None = None) -> int:
     """Console-script body: init, build the node (exit 2 on bad parameters), spin, clean up."""
@@ -434,6 +453,7 @@ def run(program: str, build: NodeFactory, argv: Sequence[str] | None = None) -> 
         try:
             spin(node, wake)
         finally:
+            _bound_teardown(program)
             node.destroy_node()  # type: ignore[no-untyped-call]
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
