@@ -43,7 +43,7 @@ from teleop_core.errors import ConfigError, TeleopError
 from teleop_core.samples import JointSample
 from teleop_sim.environments import FreeSpace
 from teleop_sim.environments import material as build_material
-from teleop_sim.operators import Delayed, ImpedanceOperator, Load, Sinusoid
+from teleop_sim.operators import Delayed, ImpedanceOperator, Load, ScenarioClock, Sinusoid
 from teleop_sim.plant import LinearMotor
 from teleop_sim.site import SimulatedDevice
 
@@ -392,20 +392,6 @@ class EmulatedDrive:
                 self._apply_rpdo(rpdo)
             force = self._force()
             self._reading = self._plant.advance(force, self._get(CYCLE_PERIOD) * 1e-6)
-
-
-class ScenarioClock:
-    """Shifts the time the load sees from plant time to scenario time: t + `offset` (s)."""
-
-    __slots__ = ("inner", "offset")
-
-    def __init__(self, inner: Load) -> None:
-        self.inner = inner
-        self.offset = 0.0
-
-    def force(self, t: float, position: float, velocity: float) -> float:
-        """The inner load's force (N) at scenario time t + offset."""
-        return self.inner.force(t + self.offset, position, velocity)
 
 
 def build_plant(

@@ -17,6 +17,7 @@ from teleop_sim.environments import (
     MaterialPreset,
     ScheduledEnvironment,
     material,
+    scenario_environment,
 )
 from teleop_sim.operators import (
     Delayed,
@@ -29,9 +30,11 @@ from teleop_sim.operators import (
     RandomReference,
     Reference,
     RepeatedSteps,
+    ScenarioClock,
     Sinusoid,
     StepForce,
     Steps,
+    operator_reference,
 )
 from teleop_sim.plant import LinearMotor
 from teleop_sim.site import DeviceReading, SimulatedDevice
@@ -56,10 +59,13 @@ __all__ = [
     "RandomReference",
     "Reference",
     "RepeatedSteps",
+    "ScenarioClock",
     "ScheduledEnvironment",
     "SimulatedDevice",
     "Sinusoid",
     "StepForce",
     "Steps",
     "material",
+    "operator_reference",
+    "scenario_environment",
 ]

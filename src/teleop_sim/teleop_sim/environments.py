@@ -252,3 +252,31 @@ def material(name: str, contact_position: float) -> Environment:
         known = ", ".join(sorted(MATERIALS))
         raise ConfigError(f"unknown material {name!r}; known: {known}") from None
     return preset.build(contact_position)
+
+
+def scenario_environment(
+    name: str,
+    contact_position: float,
+    *,
+    contact_start: float = 0.0,
+    hard_material: str = "",
+    hard_start: float = math.inf,
+    backing_material: str = "",
+    backing_depth: float = 0.0,
+) -> Environment:
+    """The slave's environment of a scenario: free space until `contact_start`, then material
+    `name` with its surface at `contact_position` (on `backing_material`, `backing_depth`
+    deeper, when given), replaced by `hard_material` from `hard_start` (when given).
+    The scenarios of `teleop experiment` and the sim node both build it here."""
+    surface = material(name, contact_position)
+    if backing_material:
+        backing = material(backing_material, contact_position + backing_depth)
+        surface = LayeredEnvironment([surface, backing])
+    segments: list[tuple[float, Environment]] = [(contact_start, surface)]
+    if contact_start > 0.0:
+        segments.insert(0, (0.0, FreeSpace()))
+    if hard_material:
+        if hard_start <= contact_start:
+            raise ConfigError("hard_start must come after contact_start")
+        segments.append((hard_start, material(hard_material, contact_position)))
+    return ScheduledEnvironment(segments)

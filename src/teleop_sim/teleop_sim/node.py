@@ -47,19 +47,14 @@ from teleop_core.node_runtime import (
 )
 
 from teleop_core import topics
-from teleop_sim.environments import (
-    MATERIALS,
-    Environment,
-    FreeSpace,
-    ScheduledEnvironment,
-    material,
-)
+from teleop_sim.environments import MATERIALS, Environment, scenario_environment
 from teleop_sim.operators import (
     REFERENCE_KINDS,
     Delayed,
     ImpedanceOperator,
     Load,
     Reference,
+    ScenarioClock,
     operator_reference,
 )
 from teleop_sim.plant import LinearMotor
@@ -132,29 +127,14 @@ def _validate(values: Mapping[str, Value]) -> str | None:
     return None
 
 
-class _ScenarioClock:
-    """Shifts the time a load sees from motor time to scenario time (stamp − epoch)."""
-
-    __slots__ = ("inner", "offset")
-
-    def __init__(self, inner: Load) -> None:
-        self.inner = inner
-        self.offset = 0.0
-
-    def force(self, t: float, position: float, velocity: float) -> float:
-        """The inner load's force at scenario time t + offset."""
-        return self.inner.force(t + self.offset, position, velocity)
-
-
 def _environment(p: Parameters) -> Environment:
-    q_e = p.get_float("contact_position")
-    start = p.get_float("contact_start")
-    segments: list[tuple[float, Environment]] = [(start, material(p.get_str("material"), q_e))]
-    if start > 0.0:
-        segments.insert(0, (0.0, FreeSpace()))
-    if p.get_str("hard_material"):
-        segments.append((p.get_float("hard_start"), material(p.get_str("hard_material"), q_e)))
-    return ScheduledEnvironment(segments)
+    return scenario_environment(
+        p.get_str("material"),
+        p.get_float("contact_position"),
+        contact_start=p.get_float("contact_start"),
+        hard_material=p.get_str("hard_material"),
+        hard_start=p.get_float("hard_start"),
+    )
 
 
 def _reference(p: Parameters, rng: np.random.Generator) -> Reference:
@@ -184,7 +164,7 @@ class SimNode(Node):
         rngs = [np.random.default_rng(s) for s in np.random.SeedSequence(p.get_int("seed"))
                 .spawn(6)]
         master = self.role == "master"
-        self.load = _ScenarioClock(_operator(p, rngs[4]) if master else _environment(p))
+        self.load = ScenarioClock(_operator(p, rngs[4]) if master else _environment(p))
         motor = LinearMotor(
             LM2070, rate_hz=p.get_float("sim_rate_hz"), rng=rngs[0 if master else 1],
             force_noise_n=p.get_float("force_noise"),

@@ -400,3 +400,21 @@ def operator_reference(
     if kind == "random":
         return RandomReference(amplitude, frequency_hz, duration_s, rng, offset=amplitude)
     raise ConfigError(f"unknown reference {kind!r}; known: {', '.join(REFERENCE_KINDS)}")
+
+
+class ScenarioClock:
+    """A load seen on scenario time: it gets t + `offset` (s) instead of the motor's time.
+
+    The sim node and the emulated drive set `offset` when the harness starts the scenario, so
+    both sites' operator and environment timelines begin together.
+    """
+
+    __slots__ = ("inner", "offset")
+
+    def __init__(self, inner: Load) -> None:
+        self.inner = inner
+        self.offset = 0.0
+
+    def force(self, t: float, position: float, velocity: float) -> float:
+        """The inner load's force (N) at scenario time t + offset."""
+        return self.inner.force(t + self.offset, position, velocity)

@@ -41,14 +41,7 @@ from teleop_master.controller import (
     RenderPoint,
 )
 from teleop_master.rendering import EstimatedEnvironment, RenderingConfig
-from teleop_sim.environments import (
-    MATERIALS,
-    Environment,
-    FreeSpace,
-    LayeredEnvironment,
-    ScheduledEnvironment,
-    material,
-)
+from teleop_sim.environments import MATERIALS, Environment, scenario_environment
 from teleop_sim.operators import (
     REFERENCE_KINDS,
     Delayed,
@@ -234,20 +227,15 @@ def _estimator(values: Mapping[str, Value], observers: ObserverConfig) -> Enviro
 
 
 def _environment(values: Mapping[str, Value]) -> Environment:
-    q_e = float(values["contact_position"])
-    start = float(values["contact_start"])
-    surface = material(str(values["material"]), q_e)
-    if values["backing_material"]:
-        backing = material(str(values["backing_material"]), q_e + float(values["backing_depth"]))
-        surface = LayeredEnvironment([surface, backing])
-    segments: list[tuple[float, Environment]] = [(start, surface)]
-    if start > 0.0:
-        segments.insert(0, (0.0, FreeSpace()))
-    if values["hard_material"]:
-        if float(values["hard_start"]) <= float(values["contact_start"]):
-            raise ConfigError("hard_start must come after contact_start")
-        segments.append((float(values["hard_start"]), material(str(values["hard_material"]), q_e)))
-    return ScheduledEnvironment(segments)
+    return scenario_environment(
+        str(values["material"]),
+        float(values["contact_position"]),
+        contact_start=float(values["contact_start"]),
+        hard_material=str(values["hard_material"]),
+        hard_start=float(values["hard_start"]),
+        backing_material=str(values["backing_material"]),
+        backing_depth=float(values["backing_depth"]),
+    )
 
 
 def build_teleoperation(name: str, values: Mapping[str, Value]) -> Setup:
