@@ -67,9 +67,12 @@ def test_complete_topics_give_the_offline_metrics(
     live = live_recording(joint, wrench, EPOCH, build_teleoperation(SCENARIO, values), 4.0)
     got, want = compute_metrics(live), compute_metrics(rec)
     for key in ("position_rmse_m", "force_transparency_rmse_n", "peak_contact_force_n",
-                "max_abs_command_n", "samples_contact"):
+                "max_abs_command_n"):
         # Stamps near 1.7e9 s resolve 0.24 µs: the resampled grid is off by that much.
         assert got[key] == pytest.approx(want[key], rel=1e-3, abs=1e-9), key
+    # ... which may move each end of a contact episode by one sample.
+    boundaries = int(np.count_nonzero(np.diff((rec["f_environment"] > 0.0).astype(int))))
+    assert abs(got["samples_contact"] - want["samples_contact"]) <= boundaries
     assert got["stable"] == want["stable"]
     assert recorded_fraction(joint, wrench, EPOCH, live.setup) == dict.fromkeys(
         [*JOINT_TOPICS, *WRENCH_TOPICS], 1.0)

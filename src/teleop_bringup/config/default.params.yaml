@@ -38,7 +38,7 @@
     model: spring_damper
     estimator: rls
     forgetting: 0.999
-    contact_threshold: 0.3
+    contact_threshold: 0.5
     force_lag: 500.0
     publish_period: 0.01
 /channel:

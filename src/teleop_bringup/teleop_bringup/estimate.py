@@ -26,6 +26,7 @@ import numpy as np
 import numpy.typing as npt
 from teleop_core.bag.fast_joint_state import JointArrays, iter_joint_arrays
 from teleop_core.errors import BagError, ConfigError
+from teleop_core.estimation.detection import DEFAULT_THRESHOLD_N
 from teleop_core.estimation.estimator import EnvironmentEstimator, make_environment_estimator
 from teleop_core.estimation.rls import SlidingWindowLS
 from teleop_core.samples import JointSample
@@ -37,9 +38,6 @@ FloatArray = npt.NDArray[np.float64]
 CONVERGENCE_BAND = 0.1
 """Relative band around the final value that a parameter must stay in to count as converged."""
 
-DEFAULT_THRESHOLD_N = 0.5
-"""Contact threshold of `teleop estimate` (N): above the simulator's free-motion RFOB noise
-(σ ≈ 0.05–0.08 N) and its friction spikes at direction reversals (up to ≈ 0.4 N)."""
 DEFAULT_FORCE_LAG_RAD_S = 500.0
 """RFOB bandwidth g_r assumed for filter matching (rad/s): `ObserverConfig`'s default."""
 

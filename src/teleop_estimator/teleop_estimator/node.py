@@ -17,6 +17,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from teleop_core.contract import CONTROL_QOS, ENVIRONMENT_QOS, to_environment_msg
 from teleop_core.estimation.contact_models import CONTACT_MODELS
+from teleop_core.estimation.detection import DEFAULT_THRESHOLD_N
 from teleop_core.estimation.estimator import make_environment_estimator
 from teleop_core.estimation.rls import ESTIMATORS
 from teleop_core.node_runtime import (
@@ -46,8 +47,8 @@ PARAMETERS: list[Param] = [
           read_only=True, reason=RESTART),
     Param("window", 0, "window r in samples (averaged_rls, sliding_window_rls; 0 = default)",
           0, 1_000_000, read_only=True, reason=RESTART),
-    Param("contact_threshold", 0.3, "contact when the RFOB force exceeds this (N)", 1e-3,
-          100.0, read_only=True, reason=RESTART),
+    Param("contact_threshold", DEFAULT_THRESHOLD_N, "contact when the RFOB force exceeds this (N)",
+          1e-3, 100.0, read_only=True, reason=RESTART),
     Param("contact_latch", "refined", "contact position q_e: the threshold crossing (thesis) "
           "or refined by the model fit", choices=("crossing", "refined"), read_only=True,
           reason=RESTART),

@@ -34,6 +34,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     """Run the 3 × 3 comparison (and the LSTM baseline) and print the tables."""
     from teleop_core.errors import ConfigError
+    from teleop_core.estimation.detection import DEFAULT_THRESHOLD_N
 
     from teleop_bringup.comparison import (
         ESTIMATORS,
@@ -43,7 +44,7 @@ def run(args: argparse.Namespace) -> int:
         format_table,
         to_json,
     )
-    from teleop_bringup.estimate import DEFAULT_THRESHOLD_N, EstimateConfig
+    from teleop_bringup.estimate import EstimateConfig
 
     if args.jobs < 0:
         raise ConfigError(f"--jobs {args.jobs}: must be ≥ 0")

@@ -46,13 +46,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     """Validate the options, stream the bag, print and write the results."""
     from teleop_core.errors import ConfigError
+    from teleop_core.estimation.detection import DEFAULT_THRESHOLD_N
 
-    from teleop_bringup.estimate import (
-        DEFAULT_FORCE_LAG_RAD_S,
-        DEFAULT_THRESHOLD_N,
-        EstimateConfig,
-        estimate_bag,
-    )
+    from teleop_bringup.estimate import DEFAULT_FORCE_LAG_RAD_S, EstimateConfig, estimate_bag
 
     lag = DEFAULT_FORCE_LAG_RAD_S if args.force_lag is None else args.force_lag
     if lag < 0.0:

@@ -29,6 +29,7 @@ from teleop_core.control.bilateral import BilateralGains, MotionGains
 from teleop_core.device import LM2070
 from teleop_core.errors import ConfigError
 from teleop_core.estimation.contact_models import CONTACT_MODELS
+from teleop_core.estimation.detection import DEFAULT_THRESHOLD_N
 from teleop_core.estimation.estimator import EnvironmentEstimator, make_environment_estimator
 from teleop_core.estimation.rls import ESTIMATORS
 from teleop_core.samples import EnvironmentEstimate, JointSample
@@ -106,8 +107,8 @@ SETTINGS = SettingTable(
         Setting("estimator.forgetting", 0.999, "forgetting factor λ", 1e-6, 1.0),
         Setting("estimator.window", 0, "window r (averaged / sliding); 0 = its default",
                 0, 100000),
-        Setting("estimator.contact_threshold", 0.3, "contact detection threshold (N)",
-                1e-6, 100.0),
+        Setting("estimator.contact_threshold", DEFAULT_THRESHOLD_N,
+                "contact detection threshold (N)", 1e-6, 100.0),
         Setting("estimator.force_lag", True, "match the RFOB lag in the regressors"),
         Setting("estimator.contact_latch", "refined", "contact position: refined by a joint "
                 "affine fit, or the thesis' threshold crossing", choices=("refined", "crossing")),

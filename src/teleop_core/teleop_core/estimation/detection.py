@@ -26,6 +26,13 @@ class ContactState:
     """True on the first in-contact sample of an episode only."""
 
 
+DEFAULT_THRESHOLD_N = 0.5
+"""Default contact threshold (N). It must lie above what the RFOB reads in free motion, or
+friction is taken for contact (6.2.4.1): at rest, stiction holds up to the Coulomb level
+(0.35 N on the LM2070, `teleop_core.device`), which the friction compensation of the RFOB
+cannot remove (q̇ = 0 carries no sign), so f̂ reads up to ≈ 0.38 N with the sensor noise;
+in motion f̂ stays within ≈ ±0.11 N (measured in the 6.2.5 scenarios)."""
+
 _FREE = ContactState(in_contact=False, contact_position=math.nan, new_contact=False)
 
 

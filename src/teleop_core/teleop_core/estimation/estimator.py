@@ -53,7 +53,7 @@ from teleop_core.estimation.contact_models import (
     ContactModel,
     make_contact_model,
 )
-from teleop_core.estimation.detection import ContactDetector, ContactState
+from teleop_core.estimation.detection import DEFAULT_THRESHOLD_N, ContactDetector, ContactState
 from teleop_core.estimation.rls import Estimator, RecursiveLeastSquares, make_estimator
 from teleop_core.samples import EnvironmentEstimate, JointSample
 
@@ -345,7 +345,7 @@ def make_environment_estimator(
     forgetting: float | None = None,
     window: int | None = None,
     p0: float | None = None,
-    contact_threshold_n: float = 0.3,
+    contact_threshold_n: float = DEFAULT_THRESHOLD_N,
     hysteresis_n: float | None = None,
     min_samples: int = 1,
     force_lag_rad_s: float | None = None,
