@@ -1,11 +1,13 @@
 """The `can` graph: the default loop with both devices behind CANopen (emulated CiA 402 drives).
 
 Runs a short scenario through `default` (sim nodes) and through `can` (per site an emulated
-drive on its own udp_multicast port and a `teleop_hardware_node`), and checks that the CAN
-graph connects, that the loop runs (both device topics at about 1 kHz, neither controller in
-its safe state once the scenario runs) and that its closed-loop metrics (position tracking
-RMSE, force transparency RMSE with the drives' ground truth) stay within a noise band of the
-sim-node run. docs/hardware.md ("Full graph through CAN") lists measured numbers.
+drive on its own udp_multicast port and a `teleop_hardware_node`), both at the `can` config's
+rate (500 Hz: the 1 kHz CAN graph does not fit two cores, docs/hardware.md), and checks that
+the CAN graph connects, that the loop runs (both device topics at about the configured rate,
+neither controller in its safe state once the scenario runs) and that its closed-loop metrics
+(position tracking RMSE, force transparency RMSE with the drives' ground truth) stay within a
+noise band of the sim-node run. docs/hardware.md ("Full graph through CAN") lists measured
+numbers.
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+import yaml
 from diagnostic_msgs.msg import DiagnosticArray
 from teleop_bringup.commands.demo import (
     JOINT_TOPICS,
@@ -36,9 +39,12 @@ from teleop_core import topics
 pytestmark = [
     pytest.mark.ros,
     pytest.mark.skip(
-        reason="known failure (issue 6 left open): on this 2-core machine the CAN graph's eight "
-        "1 kHz processes trip the hardware watchdogs and the loop never closes; remove this "
-        "mark and run `pytest -s test/graph/test_can_graph.py` to measure it"
+        reason="flaky (issue 6): at 500 Hz the CAN loop closes and matches `default` in most "
+        "runs on this 2-core machine, but 4 of 9 runs failed (twice a default-run node crashing "
+        "or hanging at shutdown, once a >50 ms command-link stall in the can run under other "
+        "load, once not recorded), and 3 of 8 measurement runs fell outside the band while other "
+        "work loaded the machine; docs/hardware.md has the figures; remove this mark and run "
+        "`pytest -s test/graph/test_can_graph.py` to measure"
     ),
 ]
 
@@ -47,19 +53,19 @@ DURATION_S = 6.0
 """Scenario span: rest until 1 s, then the operator's A(1 − cos) pushes the slave into the
 sponge at 10 mm from about 1.5 s on."""
 TAIL_S = 0.5
-RATE_HZ = 1000.0
 DEVICES = {"default": ("/master/sim", "/slave/sim"),
            "can": ("/master/hardware", "/slave/hardware")}
 """The device nodes of each config (their /diagnostics count the samples they published)."""
 MIN_RATE_FRACTION = 0.9
-"""Device samples per second, at least, as a fraction of the 1 kHz period rate (counted by
-the device nodes themselves: the probe, under normal scheduling, may miss messages)."""
-POSITION_BAND_M = 1.5e-3
-"""|RMSE_can − RMSE_default| allowed for position tracking (m): the CAN path adds 1-2 periods
-of command → state latency (docs/hardware.md) and the drives run their own noise streams,
-which moves the tracking error by a fraction of a millimetre against a 10 mm motion."""
-FORCE_BAND_N = 0.5
-"""|RMSE_can − RMSE_default| allowed for force transparency (N), for the same reasons."""
+"""Device samples per second, at least, as a fraction of the configured rate (counted by the
+device nodes themselves: the probe, under normal scheduling, may miss messages)."""
+POSITION_BAND_M = 0.1e-3
+"""|RMSE_can − RMSE_default| allowed for position tracking (m): 3 × the run-to-run range of
+`default` itself (0.288–0.316 mm over 7 runs at 500 Hz, docs/hardware.md), rounded up. The
+CAN path adds 1-2 periods of command → state latency and runs its own noise streams."""
+FORCE_BAND_N = 0.15
+"""|RMSE_can − RMSE_default| allowed for force transparency (N): 3 × the range of `default`
+(1.220–1.260 N over the same runs), rounded up."""
 
 
 def _isolated(config: GraphConfig) -> tuple[GraphConfig, dict[str, dict[str, Any]]]:
@@ -78,15 +84,27 @@ def _isolated(config: GraphConfig) -> tuple[GraphConfig, dict[str, dict[str, Any
     return dataclasses.replace(config, processes=tuple(processes)), overrides
 
 
-def _run(name: str, tmp_path: Path) -> tuple[dict[str, Any], dict[str, float], dict[str, bool]]:
+def rate_hz(config: GraphConfig) -> float:
+    """The `/**` rate_hz of `config` (its params files in order, the last one wins)."""
+    rate = math.nan
+    for path in config.params:
+        doc = yaml.safe_load(path.read_text(encoding="utf-8")) or {}
+        rate = float(((doc.get("/**") or {}).get("ros__parameters") or {}).get("rate_hz", rate))
+    return rate
+
+
+def _run(name: str, rate: float, tmp_path: Path
+         ) -> tuple[dict[str, Any], dict[str, float], dict[str, bool]]:
     """Metrics, device samples per scenario second, and whether each controller left its safe
-    state for good, of a DURATION_S run of config `name`."""
+    state for good, of a DURATION_S run of config `name` with every node at `rate` Hz."""
     config = load_config(name)
     overrides: dict[str, dict[str, Any]] = {}
     if name == "can":
         config, overrides = _isolated(config)
+    for p in config.processes:
+        overrides.setdefault(p.node, {})["rate_hz"] = rate
     setup = build_teleoperation("thesis-6.2.5-2",
-                                scenario_values(config.params, DURATION_S, RATE_HZ))
+                                scenario_values(config.params, DURATION_S, rate))
     with Graph(config, domain_id=DOMAIN_ID, overrides=overrides,
                run_dir=tmp_path / name) as g:
         counts: dict[str, list[tuple[float, int]]] = {n: [] for n in DEVICES[name]}
@@ -136,11 +154,12 @@ def _run(name: str, tmp_path: Path) -> tuple[dict[str, Any], dict[str, float], d
 
 
 def test_can_graph_matches_the_sim_graph(tmp_path: Path) -> None:
-    sim, sim_rates, sim_engaged = _run("default", tmp_path)
-    can, can_rates, can_engaged = _run("can", tmp_path)
+    rate = rate_hz(load_config("can"))
+    sim, sim_rates, sim_engaged = _run("default", rate, tmp_path)
+    can, can_rates, can_engaged = _run("can", rate, tmp_path)
 
     for rates in (sim_rates, can_rates):
-        assert all(r >= MIN_RATE_FRACTION * RATE_HZ for r in rates.values()), rates
+        assert all(r >= MIN_RATE_FRACTION * rate for r in rates.values()), rates
     assert sim_engaged == {"master": True, "slave": True}
     assert can_engaged == {"master": True, "slave": True}
     for m in (sim, can):

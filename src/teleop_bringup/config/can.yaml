@@ -2,7 +2,8 @@
 # (docs/hardware.md, "Full graph through CAN"): per site an emulated CiA 402 drive
 # (`teleop_emulated_drive`: the same LM2070 plant simulator and the same operator / material as
 # the default config's sim nodes) on its own udp_multicast bus, and a `teleop_hardware_node`
-# (CANopen master, CST at 1 kHz, autostart) publishing the same device topics.
+# (CANopen master, CST, autostart) publishing the same device topics. Everything runs at
+# 500 Hz (can.params.yaml: the 1 kHz CAN graph does not fit two cores).
 # udp_multicast buses are separated by UDP port, not by group: one port per site.
 # The drives are ROS nodes named like the sim nodes (/master/sim, /slave/sim): they take the
 # scenario `epoch` and publish the ground-truth forces, so `start`, `expect` and `record` are

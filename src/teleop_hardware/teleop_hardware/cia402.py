@@ -27,6 +27,7 @@ controlword; an EMCY or a FAULT statusword trips it too and writes disable volta
 from __future__ import annotations
 
 import math
+import struct
 import threading
 import time
 from collections import deque
@@ -39,6 +40,7 @@ import canopen
 from canopen import SdoAbortedError, SdoCommunicationError
 from canopen.emcy import EmcyError
 from canopen.nmt import NmtError
+from canopen.objectdictionary import ODVariable
 from canopen.pdo import PdoMap, PdoVariable
 from canopen.profiles.p402 import BaseNode402
 from teleop_core.errors import ConfigError
@@ -141,19 +143,43 @@ class CycleStats:
     """SYNCs taken as unanswered (a TPDO2 lost on the way)."""
 
 
-class _Process:
-    """The PDO variables of the cyclic exchange (set up by `configure`)."""
+def _packer(var: PdoVariable) -> struct.Struct:
+    """The struct of one PDO variable (DriveError unless whole bytes at a byte boundary)."""
+    data_type = var.od.data_type
+    packer = None if data_type is None else ODVariable.STRUCT_TYPES.get(data_type)
+    if packer is None or var.offset is None or var.offset % 8 or var.length != 8 * packer.size:
+        raise DriveError(f"PDO variable 0x{var.index:04X} is not byte-aligned")
+    return packer
 
-    __slots__ = ("controlword", "position", "rpdo", "status", "torque", "torque_actual", "velocity")
+
+def _layout(pdo: PdoMap) -> struct.Struct:
+    """The struct of a PDO's data: its byte-aligned variables back to back."""
+    return struct.Struct("<" + "".join(_packer(var).format.lstrip("<") for var in pdo.map))
+
+
+class _Process:
+    """The cyclic exchange set up by `configure`: PDO maps and the structs of their data.
+
+    The hot path packs and unpacks the PDO data with these structs instead of canopen's
+    per-variable accessors (bit arithmetic and a debug-log formatting per access).
+    """
+
+    __slots__ = ("controlword", "motion", "rpdo", "rpdo_cob_id", "status", "torque",
+                 "torque_offset")
 
     def __init__(self, rpdo: PdoMap, tpdo1: PdoMap, tpdo2: PdoMap) -> None:
+        if rpdo.cob_id is None:
+            raise DriveError("RPDO1 has no COB-ID")
         self.rpdo = rpdo
+        self.rpdo_cob_id: int = rpdo.cob_id
         self.controlword: PdoVariable = rpdo.map[0]
-        self.torque: PdoVariable = rpdo.map[1]
-        self.status: PdoVariable = tpdo1.map[0]
-        self.torque_actual: PdoVariable = tpdo1.map[1]
-        self.position: PdoVariable = tpdo2.map[0]
-        self.velocity: PdoVariable = tpdo2.map[1]
+        target = rpdo.map[1]
+        self.torque = _packer(target)
+        self.torque_offset = (target.offset or 0) // 8
+        self.status = _layout(tpdo1)
+        """statusword, torque actual"""
+        self.motion = _layout(tpdo2)
+        """position actual, velocity actual"""
 
 
 class DriveClient:
@@ -353,9 +379,14 @@ class DriveClient:
             cob_id = pdo.cob_id
             if cob_id is not None and pdo.on_message in network.subscribers.get(cob_id, []):
                 network.unsubscribe(cob_id, pdo.on_message)
+        process = _Process(node.rpdo[1], node.tpdo[1], node.tpdo[2])
+        # BaseNode402 decodes every variable of every TPDO into `tpdo_values` on each
+        # reception; of those it only uses the statusword, which `_on_status` stores.
+        for tpdo in (node.tpdo[1], node.tpdo[2]):
+            tpdo.callbacks.remove(node.on_TPDOs_update_callback)
         node.tpdo[1].add_callback(self._on_status)
         node.tpdo[2].add_callback(self._on_motion)
-        return _Process(node.rpdo[1], node.tpdo[1], node.tpdo[2])
+        return process
 
     def enable(self, timeout_s: float = 2.0) -> None:
         """NMT OPERATIONAL, start the cycle, reach OPERATION ENABLED, arm the supervisor."""
@@ -480,6 +511,7 @@ class DriveClient:
     def _run(self, process: _Process) -> None:
         """Cycle thread: one RPDO + SYNC every period on an absolute schedule."""
         network = self._require_node().network
+        rpdo, cob_id = process.rpdo, process.rpdo_cob_id
         period = 1.0 / self._config.rate_hz
         scaling = self._config.scaling
         clock = self._monotonic
@@ -502,8 +534,10 @@ class DriveClient:
                 )
                 self._event(f"safe state: {trip}")
             try:
-                process.torque.raw = scaling.n_to_permille(force)
-                process.rpdo.transmit()
+                data = rpdo.data  # controlword bytes as BaseNode402 / the trip reaction wrote
+                process.torque.pack_into(data, process.torque_offset,
+                                         scaling.n_to_permille(force))
+                network.send_message(cob_id, bytes(data))
                 with self._lock:
                     self._outstanding.append((self._stamp_clock(), clock()))
                 network.sync.transmit()
@@ -522,24 +556,24 @@ class DriveClient:
     # -- bus callbacks (receive thread) ---------------------------------------------------
 
     def _on_status(self, pdo: PdoMap) -> None:
-        del pdo
-        process = self._process
-        if process is None:
+        process, node = self._process, self._node
+        if process is None or node is None:
             return
-        word = int(process.status.raw)
+        word, torque = process.status.unpack(pdo.data)
+        node.tpdo_values[STATUSWORD] = word
         self._statusword = word
-        self._torque_actual_n = self._config.scaling.permille_to_n(int(process.torque_actual.raw))
+        self._torque_actual_n = self._config.scaling.permille_to_n(torque)
         if decode_statusword(word) in (DriveState.FAULT, DriveState.FAULT_REACTION_ACTIVE):
             self._fault("statusword reports FAULT")
 
     def _on_motion(self, pdo: PdoMap) -> None:
-        del pdo
         process = self._process
         if process is None:
             return
+        counts, units = process.motion.unpack(pdo.data)
         scaling = self._config.scaling
-        position = scaling.counts_to_m(int(process.position.raw))
-        velocity = scaling.velocity_to_m_s(int(process.velocity.raw))
+        position = scaling.counts_to_m(counts)
+        velocity = scaling.velocity_to_m_s(units)
         arrival = self._monotonic()
         with self._lock:
             self._position = position

@@ -24,10 +24,20 @@ from rclpy.node import Node
 from rclpy.subscription import Subscription
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
-from teleop_core.contract import CONTROL_QOS, from_joint_state, to_joint_state
+from teleop_core.contract import CONTROL_QOS
 from teleop_core.device import LM2070, THESIS_FORCE_LIMIT_N
 from teleop_core.errors import TeleopError
-from teleop_core.node_runtime import Diagnostics, Param, Parameters, Value, Wake, now_s, run
+from teleop_core.node_runtime import (
+    Diagnostics,
+    Param,
+    Parameters,
+    Value,
+    Wake,
+    decode_or_nan,
+    encode_joint_state,
+    ros_clock,
+    run,
+)
 from teleop_core.samples import JointSample
 
 from teleop_core import topics
@@ -221,7 +231,7 @@ class HardwareDeviceNode(LifecycleNode):
                 )
             self._client = client = DriveClient(
                 bus, config, limits, on_sample=self._on_sample, on_event=self._on_event,
-                stamp_clock=lambda: now_s(self),
+                stamp_clock=ros_clock(self),
             )
             identity = client.connect()
             client.configure()
@@ -234,7 +244,7 @@ class HardwareDeviceNode(LifecycleNode):
             JointState, self._state_topic, CONTROL_QOS
         )
         self._command_sub = self.create_subscription(
-            JointState, self._command_topic, self._on_command, CONTROL_QOS
+            JointState, self._command_topic, self._on_command, CONTROL_QOS, raw=True
         )
         self._log.info(
             f"drive node {config.node_id} on {bus} configured (vendor "
@@ -318,11 +328,11 @@ class HardwareDeviceNode(LifecycleNode):
 
     # -- data path ------------------------------------------------------------------------
 
-    def _on_command(self, msg: JointState) -> None:
+    def _on_command(self, data: bytes) -> None:
         client = self._client
         if client is None:
             return
-        command = from_joint_state(msg)
+        command = decode_or_nan(data)
         if not (math.isfinite(command.stamp) and math.isfinite(command.effort)):
             self.dropped_nonfinite += 1
         elif command.stamp < self._last_command_stamp:
@@ -337,7 +347,7 @@ class HardwareDeviceNode(LifecycleNode):
     def _on_sample(self, sample: JointSample) -> None:
         pub = self._state_pub
         if pub is not None and self.context.ok():
-            pub.publish(to_joint_state(sample, self.joint))
+            pub.publish(encode_joint_state(sample, self.joint))
 
     def _on_event(self, text: str) -> None:
         self._log.warning(text)
