@@ -31,7 +31,7 @@ from teleop_core.control.predictor import ObserverPredictor
 from teleop_core.device import LM2070, DeviceParameters
 from teleop_core.errors import ConfigError
 from teleop_core.samples import EnvironmentEstimate, JointSample
-from teleop_core.site import ObserverConfig, RemoteLink, device_observers
+from teleop_core.site import ObserverConfig, RemoteLink, SamplePeriods, device_observers
 
 
 class ControlMode(StrEnum):
@@ -130,6 +130,7 @@ class MasterController:
             else None
         )
         self.dropped_device_samples = 0
+        self.sample_periods = SamplePeriods(config.dt)
         self.dropped_environment = 0
 
     def on_slave_state(self, sample: JointSample, now: float) -> bool:
@@ -157,7 +158,10 @@ class MasterController:
             return None
         cfg = self.config
         acceleration = self.acceleration
-        f_m = self.rfob.update(acceleration.applied_force_n, v_m)
+        periods = self.sample_periods.since_last(now)
+        # The force the device applied over the last period(s), as it reports it: under a
+        # late command that is not the controller's last command (docs/control.md).
+        f_m = self.rfob.update(effort, v_m, periods)
         state = _new(JointSample, (now, q_m, v_m, f_m, _NAN))
         link = self.link
         remote = link.last
@@ -193,7 +197,7 @@ class MasterController:
                 # The damping force enters the master's half of the common mode, as a force the
                 # operator is to feel (through the force servo), not the slave's.
                 a_m += 0.5 * cfg.bilateral.force_gain * self.passivity.update(-f_m, v_m)
-            u = acceleration.command(a_m, v_m)
+            u = acceleration.command(a_m, v_m, periods=periods, applied_force_n=effort)
         else:
             a_s = cfg.motion.pd(q_m, v_m, q_s, v_s)
             u = 0.0
