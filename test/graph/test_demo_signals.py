@@ -11,6 +11,7 @@ from teleop_bringup.commands.demo import (
     WRENCH_TOPICS,
     live_recording,
     recorded_fraction,
+    recording_gaps,
     scenario_values,
 )
 from teleop_bringup.experiment.metrics import compute_metrics
@@ -89,8 +90,21 @@ def test_missing_samples_are_interpolated_and_counted(
     live = live_recording(joint, wrench, EPOCH, setup, 4.0)
     fractions = recorded_fraction(joint, wrench, EPOCH, setup)
     assert all(f == pytest.approx(0.9, abs=1e-3) for f in fractions.values())
+    gaps = recording_gaps(joint, wrench, EPOCH, setup)
+    assert all(g == pytest.approx(2 * setup.dt, abs=1e-6) for g in gaps.values())
     q = live["q_m"]
     assert np.all(np.isfinite(q))
     assert np.max(np.abs(q - rec["q_m"])) < 1e-4  # linear between the kept samples
     got, want = compute_metrics(live), compute_metrics(rec)
     assert got["position_rmse_m"] == pytest.approx(want["position_rmse_m"], rel=0.05)
+
+
+def test_a_hole_in_the_recording_is_measured(
+    offline: tuple[Recording, dict[str, object]],
+) -> None:
+    rec, values = offline
+    keep = np.ones(rec["t"].shape, dtype=bool)
+    keep[(rec["t"] > 1.0) & (rec["t"] < 1.2)] = False  # 0.2 s without samples
+    joint, wrench = _topics(rec, keep)
+    gaps = recording_gaps(joint, wrench, EPOCH, build_teleoperation(SCENARIO, values))
+    assert all(0.2 - 1e-6 <= g <= 0.2 + rec["t"][1] + 1e-6 for g in gaps.values())

@@ -17,6 +17,7 @@ import shutil
 import signal
 import sys
 from collections.abc import Iterable, Mapping, Sequence
+from itertools import pairwise
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -50,9 +51,14 @@ TAIL_S = 0.5
 """Extra run time after the scenario span, so that its last samples are in (s)."""
 EXIT_NODE_FAILED = 1
 EXIT_INCOMPLETE = 3
-"""Status when the recording misses so many samples that its metrics mean nothing."""
-MIN_RECORDED = 0.9
-"""Smallest fraction of the device periods a recorded topic must hold."""
+"""Status when the recording has a hole its metrics cannot bridge."""
+MAX_RECORDING_GAP_S = 0.05
+"""Longest stretch of scenario time a recorded stream may lack samples (s). The live signals
+are interpolated linearly between recorded samples; across 50 ms (the links' stale timeout)
+the scenario's 10 mm, 0.5 Hz motion deviates from its chord by at most A(2πf·h)²/8 ≈ 30 µm,
+well below the tracking error the demo measures. Scattered single losses (a few per cent of
+the periods, also the simulator's own skipped periods) are bridged exactly that way; a longer
+hole, a stall of the recorder or of the whole graph, is not."""
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -240,6 +246,8 @@ def run(args: argparse.Namespace) -> int:
     metrics["scenario"] = f"{SCENARIO} live ({config.name} graph)"
     coverage = recorded_fraction(joint, wrench, epoch, setup)
     metrics["recorded_fraction"] = min(coverage.values())
+    gaps = recording_gaps(joint, wrench, epoch, setup)
+    metrics["recording_max_gap_s"] = max(gaps.values())
     offline = compute_metrics(run_offline(build_teleoperation(SCENARIO, values)))
     written = export.write_outputs(rec, metrics, args.out, bag_rate_hz=None,
                                    figures=not args.no_figures)
@@ -257,13 +265,35 @@ def run(args: argparse.Namespace) -> int:
                       f"p99 {float(s['delay_error_p99_s']) * 1e3:.2f} ms, lost {s['lost']}")
         for path in [*written, args.out / "status.json", *([bag] if bag else [])]:
             print(f"  wrote {path}")
-    if metrics["recorded_fraction"] < MIN_RECORDED:
-        worst = min(coverage, key=coverage.__getitem__)
-        print(f"teleop demo: only {100 * coverage[worst]:.1f} % of the device periods of "
-              f"{worst} were recorded: the live metrics are not meaningful (the machine was "
-              "too busy for the recorder; see docs/nodes.md)", file=sys.stderr)
+    if metrics["recording_max_gap_s"] > MAX_RECORDING_GAP_S:
+        worst = max(gaps, key=gaps.__getitem__)
+        print(f"teleop demo: {worst} has no sample for {gaps[worst] * 1e3:.0f} ms of the "
+              f"scenario (more than {MAX_RECORDING_GAP_S * 1e3:.0f} ms): the live metrics "
+              "cannot bridge that (the recorder or the graph stalled on a busy machine; see "
+              "docs/nodes.md)", file=sys.stderr)
         return EXIT_INCOMPLETE
     return 0
+
+
+def _stamps(joint: Mapping[str, Sequence[JointSample]],
+            wrench: Mapping[str, Sequence[tuple[float, float]]]) -> list[tuple[str, list[float]]]:
+    return [*((t, [s.stamp for s in v]) for t, v in joint.items()),
+            *((t, [s for s, _ in v]) for t, v in wrench.items())]
+
+
+def recording_gaps(
+    joint: Mapping[str, Sequence[JointSample]],
+    wrench: Mapping[str, Sequence[tuple[float, float]]],
+    epoch: float,
+    setup: Setup,
+) -> dict[str, float]:
+    """Per topic, the longest span of the scenario [0, duration] without a sample (s)."""
+    out = {}
+    for topic, stamps in _stamps(joint, wrench):
+        inside = sorted(t - epoch for t in stamps if 0.0 <= t - epoch <= setup.duration_s)
+        edges = [0.0, *inside, setup.duration_s]
+        out[topic] = max(b - a for a, b in pairwise(edges))
+    return out
 
 
 def recorded_fraction(
@@ -275,8 +305,7 @@ def recorded_fraction(
     """Per topic, the fraction of the scenario's device periods with a recorded sample."""
     periods = round(setup.duration_s / setup.dt)
     out = {}
-    for topic, stamps in [*((t, [s.stamp for s in v]) for t, v in joint.items()),
-                          *((t, [s for s, _ in v]) for t, v in wrench.items())]:
+    for topic, stamps in _stamps(joint, wrench):
         ticks = {round((stamp - epoch) / setup.dt) for stamp in stamps}
         out[topic] = len({k for k in ticks if 0 <= k < periods}) / periods
     return out
