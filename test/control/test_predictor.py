@@ -33,6 +33,7 @@ def _run(delay_c: float, delay_m: float, seconds: float, q_s0: float,
     bwd: DelayLine[JointSample] = DelayLine(ConstantDelay(delay_m), rng)
     mass = LM2070.mass_kg
     q_s, v_s = q_s0, 0.0
+    applied = 0.0  # what the slave plant applied over the last period (its device/state effort)
     n = int(seconds / DT)
     log = {k: np.full(n, math.nan) for k in ("t", "q_m", "q_s", "q_hat")}
     for k in range(n):
@@ -44,7 +45,7 @@ def _run(delay_c: float, delay_m: float, seconds: float, q_s0: float,
         for s in bwd.pop_due(t):
             master.on_slave_state(s, t)
         m_out = master.step(JointSample(t, q_m, v_m, 0.0))
-        s_out = slave.step(JointSample(t, q_s, v_s, 0.0))
+        s_out = slave.step(JointSample(t, q_s, v_s, applied))
         assert m_out is not None
         assert s_out is not None
         if m_out.slave_command is not None:
@@ -53,7 +54,8 @@ def _run(delay_c: float, delay_m: float, seconds: float, q_s0: float,
         log["t"][k], log["q_m"][k], log["q_s"][k] = t, q_m, q_s
         log["q_hat"][k] = m_out.slave_position
         external = push if 1.0 <= t < 1.1 else 0.0
-        v_s += (s_out.force_command_n + external) / mass * DT  # nominal plant A_n q̈ = F
+        applied = s_out.force_command_n
+        v_s += (applied + external) / mass * DT  # nominal plant A_n q̈ = F
         q_s += v_s * DT
     return log
 
