@@ -90,6 +90,26 @@ def test_tracking_under_delay_needs_the_predictor() -> None:
     assert not np.isfinite(rms(without)) or rms(without) > 5 * rms(with_predictor)
 
 
+def test_skipped_master_periods_hold_the_last_command_in_the_model() -> None:
+    """The master's device skips periods 5-7: the slave held command 4 over them, and so does
+    the model, which then agrees with one advanced every period under that same command."""
+    gains = MotionGains()
+    every, gapped = ObserverPredictor(DT, gains), ObserverPredictor(DT, gains)
+    for p in (every, gapped):
+        p.start(0.0, 0.0)
+
+    def command(k: int) -> tuple[float, float, float]:
+        return (0.5 if k < 5 else 0.1 * k, 1e-4 * k, 1e-3)
+
+    for k in range(12):
+        held = command(min(k, 4)) if 4 <= k <= 7 else command(k)
+        every.advance(k * DT, *held)
+        if not 5 <= k <= 7:
+            gapped.advance(k * DT, *command(k))
+    assert gapped.q_model == pytest.approx(every.q_model, rel=1e-12)
+    assert gapped.v_model == pytest.approx(every.v_model, rel=1e-12)
+
+
 def test_history_lookup_interpolates_and_refuses_outside_its_span() -> None:
     p = ObserverPredictor(DT, MotionGains(), cutoff_rad_s=10.0, history_s=0.01)
     p.start(0.0, 1.0)
