@@ -11,9 +11,9 @@ from teleop_core.control.observers import (
     FirstOrderLowPass,
     FrictionModel,
     ReactionForceObserver,
+    SamplePeriods,
 )
 from teleop_core.errors import ConfigError
-from teleop_core.site import SamplePeriods
 
 MASS = 0.4
 DT = 1e-4

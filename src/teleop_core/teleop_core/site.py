@@ -40,28 +40,6 @@ def device_observers(
     return AccelerationController(dob, nominal.force_limit_n), rfob
 
 
-class SamplePeriods:
-    """Control periods from the previous device sample to this one (≥ 1), from their stamps.
-
-    A device that misses periods (a late simulator, a lost bus frame) delivers its next sample
-    k·dt after the last; the observers then take one k-period step (observers.py).
-    """
-
-    __slots__ = ("_dt", "_last")
-
-    def __init__(self, dt: float) -> None:
-        if not (math.isfinite(dt) and dt > 0.0):
-            raise ConfigError(f"control period must be positive, got {dt!r}")
-        self._dt = dt
-        self._last = math.nan
-
-    def since_last(self, stamp: float) -> int:
-        """Periods since the previous stamp given (1 for the first, and when not later)."""
-        elapsed = stamp - self._last
-        self._last = stamp
-        return round(elapsed / self._dt) if elapsed > 1.5 * self._dt else 1
-
-
 class RemoteLink:
     """Freshness and order of one incoming remote stream, judged on arrival (not on age).
 

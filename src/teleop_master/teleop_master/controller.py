@@ -26,12 +26,13 @@ from enum import StrEnum
 from typing import NamedTuple, Protocol
 
 from teleop_core.control.bilateral import BilateralGains, MotionGains, bilateral_accelerations
+from teleop_core.control.observers import SamplePeriods
 from teleop_core.control.passivity import PassivityObserverController
 from teleop_core.control.predictor import ObserverPredictor
 from teleop_core.device import LM2070, DeviceParameters
 from teleop_core.errors import ConfigError
 from teleop_core.samples import EnvironmentEstimate, JointSample
-from teleop_core.site import ObserverConfig, RemoteLink, SamplePeriods, device_observers
+from teleop_core.site import ObserverConfig, RemoteLink, device_observers
 
 
 class ControlMode(StrEnum):

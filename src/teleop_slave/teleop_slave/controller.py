@@ -16,9 +16,10 @@ from dataclasses import dataclass, field
 from typing import NamedTuple
 
 from teleop_core.control.bilateral import MotionGains
+from teleop_core.control.observers import SamplePeriods
 from teleop_core.device import LM2070, DeviceParameters
 from teleop_core.samples import JointSample
-from teleop_core.site import ObserverConfig, RemoteLink, SamplePeriods, device_observers
+from teleop_core.site import ObserverConfig, RemoteLink, device_observers
 
 
 @dataclass(frozen=True)

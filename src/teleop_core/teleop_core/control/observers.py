@@ -91,6 +91,28 @@ class FirstOrderLowPass:
         return self.y
 
 
+class SamplePeriods:
+    """Control periods from the previous device sample to this one (≥ 1), from their stamps.
+
+    A device that misses periods (a late simulator, a lost bus frame) delivers its next sample
+    k·dt after the last; the observers then take one k-period step (module docstring).
+    """
+
+    __slots__ = ("_dt", "_last")
+
+    def __init__(self, dt: float) -> None:
+        if not (math.isfinite(dt) and dt > 0.0):
+            raise ConfigError(f"control period must be positive, got {dt!r}")
+        self._dt = dt
+        self._last = math.nan
+
+    def since_last(self, stamp: float) -> int:
+        """Periods since the previous stamp given (1 for the first, and when not later)."""
+        elapsed = stamp - self._last
+        self._last = stamp
+        return round(elapsed / self._dt) if elapsed > 1.5 * self._dt else 1
+
+
 @dataclass(frozen=True)
 class FrictionModel:
     """Nominal Coulomb + viscous friction B q̇ of (4.4), smoothed near zero velocity."""

@@ -21,6 +21,7 @@ from __future__ import annotations
 import math
 
 from teleop_core.control.bilateral import MotionGains
+from teleop_core.control.observers import SamplePeriods
 from teleop_core.errors import ConfigError
 
 _exp, _isfinite = math.exp, math.isfinite
@@ -116,7 +117,7 @@ class ObserverPredictor:
         self.started = False
         self._last_meas_stamp = -math.inf
         self._have_error = False
-        self._last_advance = math.nan
+        self._periods = SamplePeriods(dt)
         self._held = (0.0, 0.0, 0.0)
         """The last command (q̈_ref, q_target, q̇_target): the slave holds it until the next."""
 
@@ -127,7 +128,7 @@ class ObserverPredictor:
         self._error_q = self._error_v = 0.0
         self._have_error = False
         self._last_meas_stamp = -math.inf
-        self._last_advance = math.nan
+        self._periods = SamplePeriods(self.dt)
         self.started = True
 
     def advance(self, t: float, acceleration_ref: float, q_target: float, v_target: float) -> None:
@@ -140,13 +141,12 @@ class ObserverPredictor:
         """
         dt, convergence = self.dt, self.gains.convergence
         q, v = self.q_model, self.v_model
-        elapsed = t - self._last_advance
-        if elapsed > 1.5 * dt:  # NaN (first call) compares False
+        periods = self._periods.since_last(t)
+        if periods > 1:
             a_held, q_held, v_held = self._held
-            for _ in range(round(elapsed / dt) - 1):
+            for _ in range(periods - 1):
                 v += (a_held + convergence(q_held, v_held, q, v)) * dt
                 q += v * dt
-        self._last_advance = t
         self._held = (acceleration_ref, q_target, v_target)
         self._history.append(t, q, v)
         v += (acceleration_ref + convergence(q_target, v_target, q, v)) * dt
