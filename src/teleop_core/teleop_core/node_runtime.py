@@ -52,7 +52,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.publisher import Publisher
 from rclpy.qos import QoSProfile
-from rclpy.utilities import get_default_context, try_shutdown
+from rclpy.utilities import try_shutdown
 
 from teleop_core.control.bilateral import MotionGains
 from teleop_core.control.observers import FrictionModel
@@ -416,12 +416,6 @@ def spin(node: Node, wake: Wake | None = None, idle_timeout_s: float = 0.1) -> N
             executor.spin_once(timeout_sec=max(0.0, timeout))
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except RuntimeError:
-        # A SIGINT that shuts the context down while the EventsExecutor hands a callback its
-        # message can fail the hand-over ("Unable to convert call argument"); the node's work
-        # is over then. While the context is up, a RuntimeError is a real failure.
-        if context.ok():
-            raise
     finally:
         executor.shutdown()
 
@@ -429,7 +423,7 @@ def spin(node: Node, wake: Wake | None = None, idle_timeout_s: float = 0.1) -> N
 NodeFactory = Callable[[], tuple[Node, Wake | None]]
 
 TEARDOWN_LIMIT_S = 3.0
-"""Longest the teardown may take once shutdown has begun (s). Fast DDS can stall
+"""Longest the middleware teardown may take once the node has stopped (s). Fast DDS can stall
 in it after a peer was killed; the node's work is done by then, so the process exits anyway,
 well inside the harness's SIGINT grace period."""
 
@@ -449,9 +443,6 @@ def _bound_teardown(program: str) -> None:
 def run(program: str, build: NodeFactory, argv: Sequence[str] | None = None) -> int:
     """Console-script body: init, build the node (exit 2 on bad parameters), spin, clean up."""
     rclpy.init(args=list(argv) if argv is not None else sys.argv)
-    # Bound the teardown from the moment shutdown starts (SIGINT, SIGTERM), so that a stall
-    # anywhere after it, also inside the executor, cannot keep the process alive.
-    get_default_context().on_shutdown(lambda: _bound_teardown(program))
     try:
         try:
             node, wake = build()
