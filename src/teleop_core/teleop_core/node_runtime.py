@@ -416,6 +416,13 @@ def spin(node: Node, wake: Wake | None = None, idle_timeout_s: float = 0.1) -> N
             executor.spin_once(timeout_sec=max(0.0, timeout))
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except RuntimeError:
+        # A SIGINT that shuts the context down while the EventsExecutor hands a callback its
+        # message can fail the hand-over ("Unable to convert call argument '0' to Python
+        # object", seen in the estimator at the end of a test); the node's work is over then.
+        # While the context is up, a RuntimeError is a real failure.
+        if context.ok():
+            raise
     finally:
         executor.shutdown()
 
