@@ -11,6 +11,7 @@ from teleop_core.control.observers import (
     FirstOrderLowPass,
     FrictionModel,
     ReactionForceObserver,
+    SamplePeriods,
 )
 from teleop_core.errors import ConfigError
 
@@ -34,6 +35,32 @@ def test_dob_is_exactly_zero_on_a_nominal_discrete_plant_at_any_bandwidth() -> N
         assert abs(dob.update(applied, v)) < 1e-9
         applied = math.sin(0.01 * k) + 0.5
         v += applied / MASS * dt
+
+
+@pytest.mark.parametrize("gap", [2, 3, 7])
+def test_a_sample_gap_is_one_step_over_the_missed_periods(gap: int) -> None:
+    """The device misses `gap` − 1 periods under a held 5 N: the nominal plant still reads as
+    no disturbance (DOB) and no external force (RFOB); taken as one period, it reads as
+    −(gap − 1)·5·g·dt/(1 + g·dt) N."""
+    dt, force = 1e-3, 5.0
+    dob = DisturbanceObserver(MASS, 1000.0, dt)
+    rfob = ReactionForceObserver(MASS, 500.0, dt)
+    naive = DisturbanceObserver(MASS, 1000.0, dt)
+    v = 0.0
+    for k in range(50):
+        periods = gap if k == 25 else 1
+        v += force / MASS * dt * periods
+        assert abs(dob.update(force, v, periods)) < 1e-9
+        assert abs(rfob.update(force, v, periods)) < 1e-9
+        wrong = naive.update(force, v)
+        if k == 25:
+            assert wrong == pytest.approx(-(gap - 1) * force * 1.0 / 2.0, rel=1e-9)
+
+
+def test_controllers_count_the_periods_between_device_stamps() -> None:
+    periods = SamplePeriods(1e-3)
+    assert [periods.since_last(t) for t in (5.0, 5.001, 5.004, 5.004, 5.0049, 5.0065)] \
+        == [1, 1, 3, 1, 1, 2]
 
 
 def test_dob_estimate_follows_a_step_disturbance_with_its_time_constant() -> None:

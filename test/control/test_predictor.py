@@ -33,6 +33,7 @@ def _run(delay_c: float, delay_m: float, seconds: float, q_s0: float,
     bwd: DelayLine[JointSample] = DelayLine(ConstantDelay(delay_m), rng)
     mass = LM2070.mass_kg
     q_s, v_s = q_s0, 0.0
+    applied = 0.0  # what the slave plant applied over the last period (its device/state effort)
     n = int(seconds / DT)
     log = {k: np.full(n, math.nan) for k in ("t", "q_m", "q_s", "q_hat")}
     for k in range(n):
@@ -44,7 +45,7 @@ def _run(delay_c: float, delay_m: float, seconds: float, q_s0: float,
         for s in bwd.pop_due(t):
             master.on_slave_state(s, t)
         m_out = master.step(JointSample(t, q_m, v_m, 0.0))
-        s_out = slave.step(JointSample(t, q_s, v_s, 0.0))
+        s_out = slave.step(JointSample(t, q_s, v_s, applied))
         assert m_out is not None
         assert s_out is not None
         if m_out.slave_command is not None:
@@ -53,7 +54,8 @@ def _run(delay_c: float, delay_m: float, seconds: float, q_s0: float,
         log["t"][k], log["q_m"][k], log["q_s"][k] = t, q_m, q_s
         log["q_hat"][k] = m_out.slave_position
         external = push if 1.0 <= t < 1.1 else 0.0
-        v_s += (s_out.force_command_n + external) / mass * DT  # nominal plant A_n q̈ = F
+        applied = s_out.force_command_n
+        v_s += (applied + external) / mass * DT  # nominal plant A_n q̈ = F
         q_s += v_s * DT
     return log
 
@@ -86,6 +88,26 @@ def test_tracking_under_delay_needs_the_predictor() -> None:
 
     assert rms(with_predictor) < 0.02 * 0.005
     assert not np.isfinite(rms(without)) or rms(without) > 5 * rms(with_predictor)
+
+
+def test_skipped_master_periods_hold_the_last_command_in_the_model() -> None:
+    """The master's device skips periods 5-7: the slave held command 4 over them, and so does
+    the model, which then agrees with one advanced every period under that same command."""
+    gains = MotionGains()
+    every, gapped = ObserverPredictor(DT, gains), ObserverPredictor(DT, gains)
+    for p in (every, gapped):
+        p.start(0.0, 0.0)
+
+    def command(k: int) -> tuple[float, float, float]:
+        return (0.5 if k < 5 else 0.1 * k, 1e-4 * k, 1e-3)
+
+    for k in range(12):
+        held = command(min(k, 4)) if 4 <= k <= 7 else command(k)
+        every.advance(k * DT, *held)
+        if not 5 <= k <= 7:
+            gapped.advance(k * DT, *command(k))
+    assert gapped.q_model == pytest.approx(every.q_model, rel=1e-12)
+    assert gapped.v_model == pytest.approx(every.v_model, rel=1e-12)
 
 
 def test_history_lookup_interpolates_and_refuses_outside_its_span() -> None:

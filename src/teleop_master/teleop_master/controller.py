@@ -26,6 +26,7 @@ from enum import StrEnum
 from typing import NamedTuple, Protocol
 
 from teleop_core.control.bilateral import BilateralGains, MotionGains, bilateral_accelerations
+from teleop_core.control.observers import SamplePeriods
 from teleop_core.control.passivity import PassivityObserverController
 from teleop_core.control.predictor import ObserverPredictor
 from teleop_core.device import LM2070, DeviceParameters
@@ -130,6 +131,7 @@ class MasterController:
             else None
         )
         self.dropped_device_samples = 0
+        self.sample_periods = SamplePeriods(config.dt)
         self.dropped_environment = 0
 
     def on_slave_state(self, sample: JointSample, now: float) -> bool:
@@ -157,7 +159,10 @@ class MasterController:
             return None
         cfg = self.config
         acceleration = self.acceleration
-        f_m = self.rfob.update(acceleration.applied_force_n, v_m)
+        periods = self.sample_periods.since_last(now)
+        # The force the device applied over the last period(s), as it reports it: under a
+        # late command that is not the controller's last command (docs/control.md).
+        f_m = self.rfob.update(effort, v_m, periods)
         state = _new(JointSample, (now, q_m, v_m, f_m, _NAN))
         link = self.link
         remote = link.last
@@ -193,7 +198,7 @@ class MasterController:
                 # The damping force enters the master's half of the common mode, as a force the
                 # operator is to feel (through the force servo), not the slave's.
                 a_m += 0.5 * cfg.bilateral.force_gain * self.passivity.update(-f_m, v_m)
-            u = acceleration.command(a_m, v_m)
+            u = acceleration.command(a_m, v_m, periods=periods, applied_force_n=effort)
         else:
             a_s = cfg.motion.pd(q_m, v_m, q_s, v_s)
             u = 0.0

@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 from typing import NamedTuple
 
 from teleop_core.control.bilateral import MotionGains
+from teleop_core.control.observers import SamplePeriods
 from teleop_core.device import LM2070, DeviceParameters
 from teleop_core.samples import JointSample
 from teleop_core.site import ObserverConfig, RemoteLink, device_observers
@@ -61,6 +62,7 @@ class SlaveController:
         self.link = RemoteLink(config.stale_timeout_s)
         self._hold_position: float | None = None
         self.dropped_device_samples = 0
+        self.sample_periods = SamplePeriods(config.dt)
 
     def on_command(self, command: JointSample, now: float) -> bool:
         """A (delayed) command from the master arrived at local time `now`."""
@@ -74,18 +76,21 @@ class SlaveController:
             return None
         cfg = self.config
         acceleration = self.acceleration
-        force = self.rfob.update(acceleration.applied_force_n, v)
+        periods = self.sample_periods.since_last(now)
+        # The force the device applied over the last period(s), as it reports it: under a
+        # late command that is not the controller's last command (docs/control.md).
+        force = self.rfob.update(effort, v, periods)
         link = self.link
         command = link.last
         if command is None or not link.fresh(now):
             if self._hold_position is None:
                 self._hold_position = q
             a = cfg.hold_stiffness * (self._hold_position - q) - cfg.hold_damping * v
-            u = acceleration.command(a, v, cfg.hold_force_limit_n)
+            u = acceleration.command(a, v, cfg.hold_force_limit_n, periods, effort)
             return _new(SlaveOutput, (u, _new(JointSample, (now, q, v, force, _NAN)), True))
         self._hold_position = None
         issued, q_m, v_m, force_ref, _ = command  # the master's stamp, state and A_n·q̈_ref
         a = force_ref / cfg.nominal.mass_kg + cfg.convergence.convergence(q_m, v_m, q, v)
-        u = acceleration.command(a, v)
+        u = acceleration.command(a, v, periods=periods, applied_force_n=effort)
         echo = issued + (now - link.last_arrival)
         return _new(SlaveOutput, (u, _new(JointSample, (now, q, v, force, echo)), False))

@@ -27,14 +27,25 @@ class AccelerationController:
         both site controllers read it every control period)."""
 
     def command(
-        self, acceleration_ref: float, velocity_m_s: float, force_limit_n: float | None = None
+        self,
+        acceleration_ref: float,
+        velocity_m_s: float,
+        force_limit_n: float | None = None,
+        periods: int = 1,
+        applied_force_n: float | None = None,
     ) -> float:
         """Force command (N) for the acceleration reference q̈_ref (m/s²).
 
-        `force_limit_n` tightens the saturation for this period (never loosens it).
+        `force_limit_n` tightens the saturation for this period (never loosens it); `periods`
+        is how many control periods the velocity sample comes after the previous one;
+        `applied_force_n` is the force the device reports it applied since then (default: the
+        last command, which a command that reached the device late was not).
         """
         dob = self.dob
-        disturbance = dob.update(self.applied_force_n, velocity_m_s)
+        disturbance = dob.update(
+            self.applied_force_n if applied_force_n is None else applied_force_n,
+            velocity_m_s, periods,
+        )
         force = dob.mass_kg * acceleration_ref + disturbance
         limit = self.force_limit_n
         if force_limit_n is not None and force_limit_n < limit:

@@ -21,6 +21,7 @@ from __future__ import annotations
 import math
 
 from teleop_core.control.bilateral import MotionGains
+from teleop_core.control.observers import SamplePeriods
 from teleop_core.errors import ConfigError
 
 _exp, _isfinite = math.exp, math.isfinite
@@ -116,6 +117,9 @@ class ObserverPredictor:
         self.started = False
         self._last_meas_stamp = -math.inf
         self._have_error = False
+        self._periods = SamplePeriods(dt)
+        self._held = (0.0, 0.0, 0.0)
+        """The last command (q̈_ref, q_target, q̇_target): the slave holds it until the next."""
 
     def start(self, q: float, v: float) -> None:
         """(Re)start the model at a measured slave state; forget history and error."""
@@ -124,17 +128,28 @@ class ObserverPredictor:
         self._error_q = self._error_v = 0.0
         self._have_error = False
         self._last_meas_stamp = -math.inf
+        self._periods = SamplePeriods(self.dt)
         self.started = True
 
     def advance(self, t: float, acceleration_ref: float, q_target: float, v_target: float) -> None:
         """Record the model state at master time t, then apply the command sent at t for dt.
 
         The model sees exactly what the slave will apply: the commanded acceleration plus the
-        convergence terms toward the commanded master state (4.25).
+        convergence terms toward the commanded master state (4.25). When t comes k > 1 periods
+        after the previous call (the master's device skipped periods), the slave has held the
+        previous command for those periods, and so does the model before t is recorded.
         """
-        q, v, dt = self.q_model, self.v_model, self.dt
+        dt, convergence = self.dt, self.gains.convergence
+        q, v = self.q_model, self.v_model
+        periods = self._periods.since_last(t)
+        if periods > 1:
+            a_held, q_held, v_held = self._held
+            for _ in range(periods - 1):
+                v += (a_held + convergence(q_held, v_held, q, v)) * dt
+                q += v * dt
+        self._held = (acceleration_ref, q_target, v_target)
         self._history.append(t, q, v)
-        v += (acceleration_ref + self.gains.convergence(q_target, v_target, q, v)) * dt
+        v += (acceleration_ref + convergence(q_target, v_target, q, v)) * dt
         self.v_model = v
         self.q_model = q + v * dt
 
