@@ -108,6 +108,7 @@ def test_kill_and_restart(tmp_path: Path) -> None:
         g.spin_until(lambda: math.isfinite(slave_state[-1].echo_stamp)
                      and any(s.effort != 0.0 for s in master_cmd[-20:]), RESUME_S,
                      "the sites to resume after the channel restart")
+        g.run(0.5)  # settled again, as before the first kill (routes, delay lines refilled)
 
         # The slave controller dies: the master sees the slave states stop (after those in
         # flight) and goes safe; the slave's device gets no command: zero force.
