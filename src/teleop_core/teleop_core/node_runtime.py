@@ -8,8 +8,10 @@ ROS-specific (rclpy), so only node modules import it; the algorithms stay ROS-fr
 - `spin` drives an `EventsExecutor` with `spin_once(timeout_sec=…)` only (DESIGN §7:
   `EventsExecutor.spin()` hangs here); a node that has paced work (the simulator's device
   period, the channel's next delivery) gives the loop a `wake` callback that does the work due
-  and returns how long the loop may sleep. rclpy's signal handlers turn SIGINT and SIGTERM into
-  a context shutdown, which ends the loop.
+  and returns how long the loop may sleep. SIGINT and SIGTERM only set a stop flag that the
+  loop checks between `spin_once` calls (rclpy's own handlers are off): a signal can then never
+  raise inside a callback, where the EventsExecutor turns the KeyboardInterrupt into a
+  RuntimeError and the node would exit with status 1 instead of stopping cleanly.
 - `StreamGuard` drops and counts non-finite or out-of-order samples, `OutputGuard` keeps a
   non-finite controller output from an actuator, `TransitionLog` logs a safe-state change
   once, `LoopTiming` measures period jitter and latencies, `Diagnostics` publishes counters on
@@ -24,6 +26,7 @@ from __future__ import annotations
 import gc
 import math
 import os
+import signal
 import struct
 import sys
 import threading
@@ -52,6 +55,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.publisher import Publisher
 from rclpy.qos import QoSProfile
+from rclpy.signals import SignalHandlerOptions
 from rclpy.utilities import try_shutdown
 
 from teleop_core.control.bilateral import MotionGains
@@ -405,24 +409,23 @@ Wake = Callable[[], float]
 """Does the paced work that is due and returns the longest the loop may now sleep (s)."""
 
 
-def spin(node: Node, wake: Wake | None = None, idle_timeout_s: float = 0.1) -> None:
-    """Process callbacks until the context shuts down (SIGINT, SIGTERM, rclpy.shutdown)."""
+def spin(
+    node: Node,
+    wake: Wake | None = None,
+    idle_timeout_s: float = 0.1,
+    stop: threading.Event | None = None,
+) -> None:
+    """Process callbacks until `stop` is set or the context shuts down (rclpy.shutdown)."""
     executor = EventsExecutor(context=node.context)
     executor.add_node(node)
     context = node.context
+    stop = stop if stop is not None else threading.Event()
     try:
-        while context.ok():
+        while context.ok() and not stop.is_set():
             timeout = wake() if wake is not None else idle_timeout_s
             executor.spin_once(timeout_sec=max(0.0, timeout))
-    except (KeyboardInterrupt, ExternalShutdownException):
+    except ExternalShutdownException:
         pass
-    except RuntimeError:
-        # A SIGINT that shuts the context down while the EventsExecutor hands a callback its
-        # message can fail the hand-over ("Unable to convert call argument '0' to Python
-        # object", seen in the estimator at the end of a test); the node's work is over then.
-        # While the context is up, a RuntimeError is a real failure.
-        if context.ok():
-            raise
     finally:
         executor.shutdown()
 
@@ -449,7 +452,11 @@ def _bound_teardown(program: str) -> None:
 
 def run(program: str, build: NodeFactory, argv: Sequence[str] | None = None) -> int:
     """Console-script body: init, build the node (exit 2 on bad parameters), spin, clean up."""
-    rclpy.init(args=list(argv) if argv is not None else sys.argv)
+    rclpy.init(args=list(argv) if argv is not None else sys.argv,
+               signal_handler_options=SignalHandlerOptions.NO)
+    stop = threading.Event()
+    for signum in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(signum, lambda _signum, _frame: stop.set())
     try:
         try:
             node, wake = build()
@@ -458,7 +465,7 @@ def run(program: str, build: NodeFactory, argv: Sequence[str] | None = None) -> 
             return EXIT_CONFIG
         gc.freeze()  # start-up objects never need collecting: keeps GC passes short
         try:
-            spin(node, wake)
+            spin(node, wake, stop=stop)
         finally:
             _bound_teardown(program)
             node.destroy_node()  # type: ignore[no-untyped-call]
