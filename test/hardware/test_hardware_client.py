@@ -100,7 +100,8 @@ def test_connect_reads_the_identity(bench: Bench) -> None:
     identity = c.connect()
     assert (identity.vendor_id, identity.product_code) == (0, 0x0402000A)
     assert c.connected
-    assert bench.drive.nmt_state == "PRE-OPERATIONAL"
+    # NMT commands are unconfirmed: the drive's receive thread takes it a moment later
+    assert wait_until(lambda: bench.drive.nmt_state == "PRE-OPERATIONAL")
 
 
 def test_wrong_identity_is_refused_and_disconnects(bench: Bench) -> None:
@@ -151,7 +152,8 @@ def test_commanded_force_reaches_the_plant_and_comes_back(bench: Bench) -> None:
     assert bench.drive.state is DriveState.SWITCH_ON_DISABLED
     assert bench.drive.object_value(TARGET_TORQUE) == 0
     assert not c.cycling
-    assert bench.drive.nmt_state == "PRE-OPERATIONAL"
+    # NMT commands are unconfirmed: the drive's receive thread takes it a moment later
+    assert wait_until(lambda: bench.drive.nmt_state == "PRE-OPERATIONAL")
 
 
 def test_force_is_saturated_before_the_drive(bench: Bench) -> None:
