@@ -410,16 +410,13 @@ Wake = Callable[[], float]
 
 
 def spin(
-    node: Node,
-    wake: Wake | None = None,
-    idle_timeout_s: float = 0.1,
-    stop: threading.Event | None = None,
+    node: Node, stop: threading.Event, wake: Wake | None = None, idle_timeout_s: float = 0.1
 ) -> None:
-    """Process callbacks until `stop` is set or the context shuts down (rclpy.shutdown)."""
+    """Process callbacks until `stop` is set (SIGINT, SIGTERM in `run`) or the context shuts
+    down (rclpy.shutdown)."""
     executor = EventsExecutor(context=node.context)
     executor.add_node(node)
     context = node.context
-    stop = stop if stop is not None else threading.Event()
     try:
         while context.ok() and not stop.is_set():
             timeout = wake() if wake is not None else idle_timeout_s
@@ -465,7 +462,7 @@ def run(program: str, build: NodeFactory, argv: Sequence[str] | None = None) -> 
             return EXIT_CONFIG
         gc.freeze()  # start-up objects never need collecting: keeps GC passes short
         try:
-            spin(node, wake, stop=stop)
+            spin(node, stop, wake)
         finally:
             _bound_teardown(program)
             node.destroy_node()  # type: ignore[no-untyped-call]
