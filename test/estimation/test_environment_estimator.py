@@ -238,3 +238,49 @@ def test_model_and_estimator_sizes_must_agree() -> None:
         EnvironmentEstimator(
             make_contact_model("hardening_spring"), RecursiveLeastSquares(2), ContactDetector(0.3)
         )
+
+
+def _hold_with_stiction(est: EnvironmentEstimator, seed: int) -> None:
+    """Load a Kelvin–Voigt contact (k 300 N/m, b 5 N·s/m, q_e 10 mm) at 2 Hz for 1 s, then hold
+    at 15 mm for 3 s while f̂ reads the true force plus a stiction residual that wanders
+    within ±0.3 N, as the RFOB does at rest (docs/estimation.md)."""
+    rng = np.random.default_rng(seed)
+    k, b, q_e, dt = 300.0, 5.0, 0.01, 2e-4
+    t = 0.0
+    for i in range(5000):
+        q = q_e - 2e-3 + 8e-3 * (1.0 - math.cos(4 * math.pi * i * dt)) / 2.0 + 3e-3
+        v = 8e-3 * 2 * math.pi * math.sin(4 * math.pi * i * dt)
+        f = max(0.0, k * (q - q_e) + b * v) if q > q_e else 0.0
+        est.update(JointSample(t, q, v, f + 0.01 * rng.normal(), math.nan))
+        t += dt
+    residual = 0.0
+    for _ in range(15000):
+        residual = float(np.clip(residual + 0.01 * rng.normal(), -0.3, 0.3))
+        v = 2e-4 * rng.normal()
+        est.update(JointSample(t, 0.015, v, k * 5e-3 + b * v + residual, math.nan))
+        t += dt
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_rows_at_standstill_are_not_fed(seed: int) -> None:
+    """The hold's rows (|q̇| < 3 mm/s) carry the stiction, not the material: with the gate the
+    estimate after the hold is the one before it; without it the hold pulls it away."""
+    kwargs = {"contact_threshold_n": 0.2, "contact_latch": "crossing"}
+    gated = make_environment_estimator("spring_damper_affine", **kwargs)
+    ungated = make_environment_estimator("spring_damper_affine", standstill_speed_m_s=0.0,
+                                         **kwargs)
+    _hold_with_stiction(gated, seed)
+    _hold_with_stiction(ungated, seed)
+    assert gated.in_contact
+    assert ungated.in_contact
+    kept, pulled = gated.estimate(0.0), ungated.estimate(0.0)
+    assert kept.parameters["stiffness"] == pytest.approx(300.0, rel=0.01)
+    assert kept.parameters["damping"] == pytest.approx(5.0, rel=0.02)
+    assert kept.contact_position == pytest.approx(0.01, abs=20e-6)
+    assert abs(pulled.contact_position - 0.01) > 100e-6  # the hold moved the fitted surface
+
+
+def test_standstill_speed_must_be_finite_and_non_negative() -> None:
+    for bad in (-1e-3, math.nan, math.inf):
+        with pytest.raises(ConfigError, match="standstill_speed_m_s"):
+            make_environment_estimator(standstill_speed_m_s=bad)

@@ -181,6 +181,58 @@ def test_poorly_excited_direction_keeps_its_information_when_bounded() -> None:
     assert est.theta[0] == pytest.approx(2.0, rel=1e-3)
 
 
+@pytest.mark.parametrize("n", SIZES)
+def test_directional_forgetting_discounts_information_only_along_the_row(n: int) -> None:
+    """R⁺ = R − (1−λ) φφᵀ/(φᵀPφ) + φφᵀ and the standard gain K = Pφ/(λ + φᵀPφ) (module doc)."""
+    lam = 0.95
+    est = RecursiveLeastSquares(n, forgetting=lam, p0=1.0, covariance_limit=math.inf,
+                                directional_forgetting=True)
+    rng = np.random.default_rng(4)
+    for _ in range(200):
+        phi, y = rng.normal(size=n), float(rng.normal())
+        p, theta = est.covariance, est.theta
+        r = float(phi @ p @ phi)
+        info = np.linalg.inv(p) - (1.0 - lam) * np.outer(phi, phi) / r + np.outer(phi, phi)
+        est.update(phi.tolist(), y)
+        assert np.allclose(np.linalg.inv(est.covariance), info, rtol=1e-7, atol=1e-9)
+        gain = p @ phi / (lam + r)
+        assert np.allclose(est.theta, theta + gain * (y - phi @ theta), rtol=1e-9, atol=1e-12)
+
+
+@pytest.mark.parametrize("name", ["rls", "averaged_rls"])
+@pytest.mark.parametrize("directional", [False, True])
+def test_static_hold_winds_up_exponential_forgetting_only(name: str, directional: bool) -> None:
+    """A contact hold (δ constant, q̇ ≈ 0) after an excited phase, force y = kδ + bq̇ + noise.
+    In the hold the force also carries a residual that follows the sign of the velocity noise
+    (the RFOB's friction compensation at standstill): exponential forgetting loses what it knew
+    about b and b̂ fits that residual; directional forgetting keeps b."""
+    k, b, lam = 300.0, 20.0, 0.999
+    est = make_estimator(name, 2, forgetting=lam, p0=(1e5, 1e3),
+                         directional_forgetting=directional)
+    rng = np.random.default_rng(8)
+    t = np.arange(2000) * 2e-4  # 0.4 s of 2 Hz loading and unloading at 5 kHz
+    for d, v in zip(5e-3 * (1.0 + np.sin(4 * np.pi * t)), 5e-3 * 4 * np.pi * np.cos(4 * np.pi * t),
+                    strict=True):
+        est.update([d, v], k * d + b * v + 0.01 * rng.normal())
+    excited = est.covariance[1, 1]
+    assert est.theta[1] == pytest.approx(b, rel=0.05)
+    for _ in range(25_000):  # a 5 s hold
+        v = 1e-4 * rng.normal()
+        residual = 0.05 * math.tanh(v / 1e-4)
+        est.update([5e-3, v], k * 5e-3 + b * v + residual + 0.01 * rng.normal())
+    if directional:
+        assert est.covariance[1, 1] < 2.0 * excited
+        assert est.theta[1] == pytest.approx(b, rel=0.05)
+    else:
+        assert est.covariance[1, 1] > 100.0 * excited
+        assert abs(est.theta[1] - b) > 0.25 * b
+
+
+def test_directional_forgetting_must_be_a_bool() -> None:
+    with pytest.raises(ConfigError, match="directional_forgetting"):
+        make_estimator("rls", 2, directional_forgetting="yes")
+
+
 @pytest.mark.parametrize("name", sorted(ESTIMATORS))
 def test_reset_restores_the_prior(name: str) -> None:
     est = make_estimator(name, 2, p0=10.0, theta0=(1.0, -1.0))

@@ -28,14 +28,14 @@
     predictor: true
     force_feedback: local
     render_point: predicted
-    rendering.model: spring_damper
+    rendering.model: spring_damper_affine
     rendering.smoothing: 0.05
 /slave/controller:
   ros__parameters:
     hold_stiffness: 400.0
 /slave/estimator:
   ros__parameters:
-    model: spring_damper
+    model: spring_damper_affine
     estimator: rls
     forgetting: 0.999
     contact_threshold: 0.5

@@ -18,7 +18,7 @@ from sensor_msgs.msg import JointState
 from teleop_core.contract import CONTROL_QOS, ENVIRONMENT_QOS, to_environment_msg
 from teleop_core.estimation.contact_models import CONTACT_MODELS
 from teleop_core.estimation.detection import DEFAULT_THRESHOLD_N
-from teleop_core.estimation.estimator import make_environment_estimator
+from teleop_core.estimation.estimator import STANDSTILL_SPEED_M_S, make_environment_estimator
 from teleop_core.estimation.rls import ESTIMATORS
 from teleop_core.node_runtime import (
     Diagnostics,
@@ -45,12 +45,17 @@ PARAMETERS: list[Param] = [
           read_only=True, reason=RESTART),
     Param("forgetting", 0.999, "forgetting factor λ (rls, averaged_rls)", 0.5, 1.0,
           read_only=True, reason=RESTART),
+    Param("directional_forgetting", True, "forget only along the regressor (rls, averaged_rls; "
+          "no wind-up in static contact)", read_only=True, reason=RESTART),
     Param("window", 0, "window r in samples (averaged_rls, sliding_window_rls; 0 = default)",
           0, 1_000_000, read_only=True, reason=RESTART),
     Param("contact_threshold", DEFAULT_THRESHOLD_N, "contact when the RFOB force exceeds this (N)",
           1e-3, 100.0, read_only=True, reason=RESTART),
     Param("contact_latch", "refined", "contact position q_e: the threshold crossing (thesis) "
           "or refined by the model fit", choices=("crossing", "refined"), read_only=True,
+          reason=RESTART),
+    Param("standstill_speed", STANDSTILL_SPEED_M_S, "rows slower than this are not fed: at rest "
+          "the RFOB force carries the stiction (m/s; 0 = all)", 0.0, 1.0, read_only=True,
           reason=RESTART),
     Param("force_lag", 500.0, "RFOB bandwidth g_r for filter matching (rad/s; 0 = off)", 0.0,
           1e5, read_only=True, reason=RESTART),
@@ -74,9 +79,11 @@ class EstimatorNode(Node):
             forgetting=p.get_float("forgetting") if estimator_name != "sliding_window_rls"
             else None,
             window=window or None,
+            directional_forgetting=p.get_bool("directional_forgetting"),
             contact_threshold_n=p.get_float("contact_threshold"),
             force_lag_rad_s=force_lag if force_lag > 0.0 else None,
             contact_latch=p.get_str("contact_latch"),
+            standstill_speed_m_s=p.get_float("standstill_speed"),
         )
         self.period = p.get_float("publish_period")
         self.guard = StreamGuard()

@@ -25,7 +25,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--delays", type=_floats, default=[0.0, 0.2, 0.4, 0.6, 0.8, 1.0],
                         help="one-way delays in s (comma-separated)")
     parser.add_argument("--feedback", type=_words, default=["local", "delayed", "none"],
-                        help="force-feedback modes (comma-separated)")
+                        help="force-feedback modes, comma-separated: local, delayed, none, "
+                        "or ground_truth (local rendering of the true material)")
     parser.add_argument("--passivity", type=_words, default=["off", "on"],
                         help="passivity layer settings (comma-separated on/off)")
     parser.add_argument("--set", dest="assignments", action="append", default=[],

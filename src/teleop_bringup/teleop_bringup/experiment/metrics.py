@@ -10,11 +10,17 @@ applied the command the master issued at echo(t) (its `echo_stamp`), so
   feels now against what the slave feels when the command gets there.
 Samples where the slave applies no command (start-up, safe state) carry no echo and are left out.
 
-The first contact of a run cannot be rendered locally (no estimate exists before it), so
-`force_transparency_rmse_known_n` repeats the transparency measure over the contacts that start
-after the first one has ended. Energy: E(t) = ∫ F_hand q̇_m dt, the work the operator has done on
-the teleoperator (true hand force); a passive loop keeps it ≥ 0 (it cannot return more than it
-received), so `operator_energy_min_j` < 0 flags an active, energy-generating loop.
+The first contact of a run cannot be rendered locally (no estimate exists before it), nor can
+any contact the master enters before the first estimate has crossed the backward delay (at a
+1 s delay on a 2 s motion period, the second one too), so `force_transparency_rmse_known_n`
+repeats the transparency measure over the contacts the master entered after it had information
+on the environment (`Recording.surface_known_at_s`: the first estimate with a surface and a
+positive stiffness, or with delayed reflection the first slave force above the contact
+threshold; NaN when no contact qualifies or that time was not recorded, as in the live demo).
+
+Energy: E(t) = ∫ F_hand q̇_m dt, the work the operator has done on the teleoperator (true hand
+force); a passive loop keeps it ≥ 0 (it cannot return more than it received), so
+`operator_energy_min_j` < 0 flags an active, energy-generating loop.
 """
 
 from __future__ import annotations
@@ -44,12 +50,19 @@ def paired_master(rec: Recording, name: str) -> tuple[np.ndarray, np.ndarray]:
     return out, valid
 
 
-def _after_first_contact(contact: np.ndarray) -> np.ndarray:
-    """Mask of the contact samples from the second contact episode on."""
-    edges = np.flatnonzero(np.diff(contact.astype(np.int8)) == -1)
+def known_contacts(contact: np.ndarray, echo: np.ndarray, known_at: float) -> np.ndarray:
+    """Mask of the contact episodes the master entered with a surface estimate in hand.
+
+    An episode starting at slave sample a was entered by the master at echo[a] (the master
+    time of the command that made the slave touch); it is known when echo[a] ≥ `known_at`.
+    """
     out = np.zeros_like(contact)
-    if edges.size:
-        out[edges[0] + 1:] = contact[edges[0] + 1:]
+    starts = np.flatnonzero(np.diff(contact.astype(np.int8), prepend=0) == 1)
+    ends = np.append(np.flatnonzero(np.diff(contact.astype(np.int8)) == -1) + 1, contact.size)
+    for a in starts:
+        if echo[a] >= known_at:
+            b = ends[np.searchsorted(ends, a, side="right")]
+            out[a:b] = contact[a:b]
     return out
 
 
@@ -88,7 +101,9 @@ def compute_metrics(rec: Recording) -> dict[str, Any]:
         "position_rmse_free_m": _rms(e_q[free]),
         "reference_amplitude_m": setup.reference_amplitude_m,
         "force_transparency_rmse_n": _rms(e_f[contact]),
-        "force_transparency_rmse_known_n": _rms(e_f[_after_first_contact(contact)]),
+        "force_transparency_rmse_known_n": _rms(
+            e_f[known_contacts(contact, rec["echo"], rec.surface_known_at_s)]
+        ),
         "peak_contact_force_n": float(np.max(rec["f_environment"], initial=0.0)),
         "max_abs_command_n": float(max(np.max(np.abs(rec["u_m"])), np.max(np.abs(rec["u_s"])))),
         "stable": bool(finite and inside and bounded),

@@ -22,8 +22,9 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 from teleop_channel.delay_line import DelayLine
+from teleop_core.estimation.detection import DEFAULT_THRESHOLD_N
 from teleop_core.samples import EnvironmentEstimate, JointSample
-from teleop_master.controller import MasterController
+from teleop_master.controller import ForceFeedback, MasterController
 from teleop_sim.site import SimulatedDevice
 from teleop_slave.controller import SlaveController
 
@@ -55,6 +56,8 @@ class Setup:
     """Start of the operator's motion, s."""
     free_motion_end_s: float = math.inf
     """End of the free-motion segment (first contact of the scenario), s."""
+    surface_known_at_s: float = math.inf
+    """Time the master has a surface from before the run (ground-truth rendering: 0), s."""
     settings: dict[str, object] = field(default_factory=dict)
 
 
@@ -81,9 +84,19 @@ class Recording:
     signals: dict[str, np.ndarray]
     estimates: list[EnvironmentEstimate]
     wall_seconds: float
+    surface_known_at_s: float = math.inf
+    """Time the master first had information on the environment (s; inf: never, or not
+    recorded): the first estimate with a contact surface and a positive stiffness (local
+    feedback), or the first slave force above the contact threshold (delayed feedback)."""
 
     def __getitem__(self, name: str) -> np.ndarray:
         return self.signals[name]
+
+
+def _renders(estimate: EnvironmentEstimate) -> bool:
+    """The estimate gives the master a surface with a positive stiffness to render."""
+    return math.isfinite(estimate.contact_position) and estimate.parameters.get(
+        "stiffness", 0.0) > 0.0
 
 
 def run(setup: Setup, progress: Progress | None = None) -> Recording:
@@ -98,6 +111,8 @@ def run(setup: Setup, progress: Progress | None = None) -> Recording:
     rows = bytearray()  # one packed row of doubles per period: all signals but t
     pack_row = _ROW.pack
     estimates: list[EnvironmentEstimate] = []
+    known_at = setup.surface_known_at_s
+    watch_force = master.config.force_feedback is ForceFeedback.DELAYED
     report_every = max(1, steps // 20)
     # Bound methods: the loop below runs at the control rate.
     fwd_push, fwd_pop, bwd_push, bwd_pop = fwd.push, fwd.pop_due, bwd.push, bwd.pop_due
@@ -113,9 +128,13 @@ def run(setup: Setup, progress: Progress | None = None) -> Recording:
             on_command(command, t)
         for state in bwd_pop(t):
             on_slave_state(state, t)
+            if watch_force and state[3] > DEFAULT_THRESHOLD_N and known_at == math.inf:
+                known_at = t
         if env_line is not None:
             for estimate in env_line.pop_due(t):
                 master.on_environment(estimate, t)
+                if known_at == math.inf and _renders(estimate):
+                    known_at = t
 
         m_out = master_step(m_sample)
         s_out = slave_step(s_sample)
@@ -151,4 +170,4 @@ def run(setup: Setup, progress: Progress | None = None) -> Recording:
     table = np.frombuffer(rows, dtype=float).reshape(steps, len(SIGNALS) - 1)
     signals = {"t": np.arange(steps) * dt}  # the loop's k·dt, bit for bit
     signals.update((name, table[:, i].copy()) for i, name in enumerate(SIGNALS[1:]))
-    return Recording(setup, signals, estimates, wall)
+    return Recording(setup, signals, estimates, wall, known_at)

@@ -30,7 +30,11 @@ from teleop_core.device import LM2070
 from teleop_core.errors import ConfigError
 from teleop_core.estimation.contact_models import CONTACT_MODELS
 from teleop_core.estimation.detection import DEFAULT_THRESHOLD_N
-from teleop_core.estimation.estimator import EnvironmentEstimator, make_environment_estimator
+from teleop_core.estimation.estimator import (
+    STANDSTILL_SPEED_M_S,
+    EnvironmentEstimator,
+    make_environment_estimator,
+)
 from teleop_core.estimation.rls import ESTIMATORS
 from teleop_core.samples import EnvironmentEstimate, JointSample
 from teleop_core.site import ObserverConfig
@@ -53,6 +57,9 @@ from teleop_sim.operators import (
 from teleop_sim.plant import LinearMotor
 from teleop_sim.site import SimulatedDevice
 from teleop_slave.controller import SlaveConfig, SlaveController
+
+RENDERING_SOURCES = ("estimate", "ground_truth")
+"""`rendering.source`: the slave's estimate through the backward path, or the true material."""
 
 SIM_RATE_HZ = 5000.0
 """Integration rate of the simulated devices (the thesis rig's 5 kHz)."""
@@ -105,14 +112,21 @@ SETTINGS = SettingTable(
                 "rendered at the master", choices=tuple(CONTACT_MODELS)),
         Setting("estimator.estimator", "rls", "RLS variant", choices=tuple(ESTIMATORS)),
         Setting("estimator.forgetting", 0.999, "forgetting factor λ", 1e-6, 1.0),
+        Setting("estimator.directional_forgetting", True, "forget only along the regressor "
+                "(rls, averaged_rls): no wind-up in static contact"),
         Setting("estimator.window", 0, "window r (averaged / sliding); 0 = its default",
                 0, 100000),
         Setting("estimator.contact_threshold", DEFAULT_THRESHOLD_N,
                 "contact detection threshold (N)", 1e-6, 100.0),
+        Setting("estimator.standstill_speed", STANDSTILL_SPEED_M_S, "rows slower than this are "
+                "not fed: at rest the RFOB force carries the stiction (m/s; 0 = all)", 0.0, 1.0),
         Setting("estimator.force_lag", True, "match the RFOB lag in the regressors"),
         Setting("estimator.contact_latch", "refined", "contact position: refined by a joint "
                 "affine fit, or the thesis' threshold crossing", choices=("refined", "crossing")),
         Setting("estimate_period", 0.01, "period of /slave/environment (s)", 0.0002, 1.0),
+        Setting("rendering.source", "estimate", "what the master renders (force_feedback "
+                "local): the slave's delayed estimate, or the true material from the start (a "
+                "reference: the best any estimate could do)", choices=RENDERING_SOURCES),
         Setting("rendering.smoothing", 0.05, "time constant of the rendered-θ update (s)",
                 0.0, 10.0),
         *_gain_settings("bilateral", BilateralGains(), "bilateral gain"),
@@ -141,10 +155,14 @@ class Scenario:
 
 _LOCAL_FEEDBACK: dict[str, Value] = {
     "duration": 12.0, "delay": 0.3, "mode": "bilateral", "predictor": True,
-    "force_feedback": "local", "contact_start": 0.0, "contact_position": 0.01,
+    "force_feedback": "local", "estimator.model": "spring_damper_affine",
+    "contact_start": 0.0, "contact_position": 0.01,
     "motion_start": 1.0, "bilateral.force_damping": 10.0, "bilateral.force_gain": 8.0,
 }
-"""Common settings of the 6.2.5 experiments: 300 ms each way, estimator at the slave."""
+"""Common settings of the 6.2.5 experiments: 300 ms each way, estimator at the slave. The
+contact model is the affine spring-damper F = k q + b q̇ + c, whose surface q_e = −c/k is fitted
+with k and b (docs/teleoperation.md: on the hardening sponges the latched model (5.8) misplaced
+the surface by up to 2 mm; `--set estimator.model=spring_damper` restores the thesis' model)."""
 
 SCENARIOS: dict[str, Scenario] = {
     s.name: s
@@ -220,10 +238,12 @@ def _estimator(values: Mapping[str, Value], observers: ObserverConfig) -> Enviro
         str(values["estimator.model"]),
         str(values["estimator.estimator"]),
         forgetting=float(values["estimator.forgetting"]),
+        directional_forgetting=bool(values["estimator.directional_forgetting"]),
         window=window or None,
         contact_threshold_n=float(values["estimator.contact_threshold"]),
         force_lag_rad_s=observers.rfob_cutoff_rad_s if values["estimator.force_lag"] else None,
         contact_latch=str(values["estimator.contact_latch"]),
+        standstill_speed_m_s=float(values["estimator.standstill_speed"]),
     )
 
 
@@ -237,6 +257,27 @@ def _environment(values: Mapping[str, Value]) -> Environment:
         backing_material=str(values["backing_material"]),
         backing_depth=float(values["backing_depth"]),
     )
+
+
+def _ground_truth(values: Mapping[str, Value]) -> tuple[RenderingConfig, EnvironmentEstimate]:
+    """The slave's true material as a rendered model and the one estimate that sets it.
+
+    Kelvin–Voigt materials are the spring-damper model (5.9 without mass), Hunt–Crossley ones
+    the hunt_crossley model with the material's exponent; the surface is the true q_e.
+    """
+    if values["hard_material"] or values["backing_material"]:
+        raise ConfigError("rendering.source=ground_truth needs one material: the true "
+                          "environment of hard_material or backing_material is not one model")
+    preset = MATERIALS[str(values["material"])]
+    params = {"stiffness": preset.stiffness, "damping": preset.damping}
+    if preset.model == "kelvin_voigt":
+        config = RenderingConfig(model="spring_damper", smoothing_s=0.0)
+    else:
+        config = RenderingConfig(model="hunt_crossley",
+                                 model_options={"exponent": preset.exponent}, smoothing_s=0.0)
+    truth = EnvironmentEstimate(0.0, config.model, params, float(values["contact_position"]),
+                                False, {})
+    return config, truth
 
 
 def build_teleoperation(name: str, values: Mapping[str, Value]) -> Setup:
@@ -270,7 +311,11 @@ def build_teleoperation(name: str, values: Mapping[str, Value]) -> Setup:
     estimator: EnvironmentEstimator | None = None
     environment_line: DelayLine[EnvironmentEstimate] | None = None
     renderer: EstimatedEnvironment | None = None
-    if feedback is ForceFeedback.LOCAL:
+    truth: EnvironmentEstimate | None = None
+    if feedback is ForceFeedback.LOCAL and values["rendering.source"] == "ground_truth":
+        config, truth = _ground_truth(values)
+        renderer = EstimatedEnvironment(config)
+    elif feedback is ForceFeedback.LOCAL:
         estimator = _estimator(values, observers)
         environment_line = DelayLine(build_delay_model(network_spec(values, "backward")), rngs[5])
         renderer = EstimatedEnvironment(
@@ -293,6 +338,8 @@ def build_teleoperation(name: str, values: Mapping[str, Value]) -> Setup:
         ),
         renderer,
     )
+    if truth is not None:
+        master.on_environment(truth, 0.0)
     slave = SlaveController(
         SlaveConfig(dt=dt, observers=observers, convergence=motion,
                     stale_timeout_s=float(values["stale_timeout"]))
@@ -320,6 +367,7 @@ def build_teleoperation(name: str, values: Mapping[str, Value]) -> Setup:
         reference_amplitude_m=amplitude,
         motion_start_s=motion_start,
         free_motion_end_s=contact if contact > 0.0 else math.inf,
+        surface_known_at_s=0.0 if truth is not None else math.inf,
         settings=dict(values),
     )
 

@@ -35,6 +35,18 @@ COLUMNS = (
 )
 
 
+GROUND_TRUTH = "ground_truth"
+"""Sweep feedback mode beyond `force_feedback`'s: local rendering of the true material from the
+start (`rendering.source=ground_truth`), the reference any estimate is measured against."""
+
+
+def feedback_settings(feedback: str) -> list[str]:
+    """The `--set` assignments of one sweep feedback mode."""
+    if feedback == GROUND_TRUTH:
+        return ["force_feedback=local", "rendering.source=ground_truth"]
+    return [f"force_feedback={feedback}"]
+
+
 @dataclass(frozen=True)
 class SweepPoint:
     """One run of the sweep."""
@@ -50,7 +62,7 @@ def _run_point(args: tuple[str, SweepPoint, tuple[str, ...]]) -> dict[str, Any]:
     values = chosen.resolve([
         *extra,
         f"delay={point.delay_s}",
-        f"force_feedback={point.feedback}",
+        *feedback_settings(point.feedback),
         f"passivity={'on' if point.passivity else 'off'}",
     ])
     metrics = compute_metrics(run(chosen.build(values)))
@@ -70,7 +82,8 @@ def validate(name: str, grid: Sequence[SweepPoint], extra: Sequence[str]) -> Non
     """Resolve every point's settings before anything runs (ConfigError on bad input)."""
     chosen = scenario(name)
     for point in grid:
-        chosen.resolve([*extra, f"delay={point.delay_s}", f"force_feedback={point.feedback}"])
+        chosen.build(chosen.resolve([*extra, f"delay={point.delay_s}",
+                                     *feedback_settings(point.feedback)]))
 
 
 def sweep(name: str, grid: Sequence[SweepPoint], extra: Sequence[str],
@@ -86,13 +99,13 @@ def sweep(name: str, grid: Sequence[SweepPoint], extra: Sequence[str],
 
 def table(rows: Sequence[dict[str, Any]]) -> str:
     """Fixed-width text table of the rows."""
-    head = (f"{'delay s':>8} {'feedback':>8} {'TDPA':>4} {'transp. N':>10} {'known N':>9} "
+    head = (f"{'delay s':>8} {'feedback':>12} {'TDPA':>4} {'transp. N':>10} {'known N':>9} "
             f"{'pos mm':>8} {'peak N':>7} {'stable':>6} {'passive':>7} {'E_min mJ':>9} "
             f"{'diss. mJ':>9}")
     lines = [head, "-" * len(head)]
     for r in rows:
         lines.append(
-            f"{r['delay_s']:8.2f} {r['feedback']:>8} {'on' if r['passivity'] else 'off':>4} "
+            f"{r['delay_s']:8.2f} {r['feedback']:>12} {'on' if r['passivity'] else 'off':>4} "
             f"{r['force_transparency_rmse_n']:10.3f} {r['force_transparency_rmse_known_n']:9.3f} "
             f"{r['position_rmse_m'] * 1e3:8.3f} {r['peak_contact_force_n']:7.2f} "
             f"{'yes' if r['stable'] else 'NO':>6} {'yes' if r['passive'] else 'NO':>7} "
@@ -103,25 +116,32 @@ def table(rows: Sequence[dict[str, Any]]) -> str:
 
 
 def figure(rows: Sequence[dict[str, Any]], title: str, path: Path) -> Path:
-    """Force transparency against delay, one line per feedback mode (dashed: TDPA on)."""
-    fig, ax = plt.subplots(figsize=(8, 5))
+    """Force transparency against delay over all contacts and over the known ones, one line per
+    feedback mode (dashed: TDPA on; x: unstable)."""
+    fig, axes = plt.subplots(1, 2, figsize=(12, 5), sharey=True)
     keys = sorted({(r["feedback"], r["passivity"]) for r in rows})
-    for feedback, passive in keys:
-        sel = sorted((r for r in rows if r["feedback"] == feedback and r["passivity"] == passive),
-                     key=lambda r: r["delay_s"])
-        x = [r["delay_s"] for r in sel]
-        y = [r["force_transparency_rmse_n"] for r in sel]
-        (line,) = ax.plot(x, y, "--" if passive else "-", marker="o",
-                          label=f"{feedback}{' + TDPA' if passive else ''}")
-        bad = [(xi, yi) for xi, yi, r in zip(x, y, sel, strict=True) if not r["stable"]]
-        if bad:
-            ax.plot(*zip(*bad, strict=True), "x", color=line.get_color(), markersize=12,
-                    markeredgewidth=2)
-    ax.set_xlabel("one-way delay (s)")
-    ax.set_ylabel("force transparency error, rms over contact (N)")
-    ax.set_title(f"{title}  (x: unstable)")
-    ax.grid(True, alpha=0.3)
-    ax.legend()
+    panels = (("force_transparency_rmse_n", "all contacts"),
+              ("force_transparency_rmse_known_n", "contacts entered with an estimate"))
+    for ax, (column, label) in zip(axes, panels, strict=True):
+        for feedback, passive in keys:
+            sel = sorted(
+                (r for r in rows if r["feedback"] == feedback and r["passivity"] == passive),
+                key=lambda r: r["delay_s"],
+            )
+            x = [r["delay_s"] for r in sel]
+            y = [r[column] for r in sel]
+            (line,) = ax.plot(x, y, "--" if passive else "-", marker="o",
+                              label=f"{feedback}{' + TDPA' if passive else ''}")
+            bad = [(xi, yi) for xi, yi, r in zip(x, y, sel, strict=True) if not r["stable"]]
+            if bad:
+                ax.plot(*zip(*bad, strict=True), "x", color=line.get_color(), markersize=12,
+                        markeredgewidth=2)
+        ax.set_xlabel("one-way delay (s)")
+        ax.set_title(label)
+        ax.grid(True, alpha=0.3)
+    axes[0].set_ylabel("force transparency error, rms (N)")
+    axes[1].legend()
+    fig.suptitle(f"{title}  (x: unstable)")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)

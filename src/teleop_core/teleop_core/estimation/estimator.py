@@ -14,6 +14,13 @@ f̂ and φ_f start from different histories (the true force began before the thr
 crossed), so the rows of the first `settling_time_constants`/g_r seconds of each contact, while
 that difference decays as e^{−g_r t}, are filtered but not fed to the estimator.
 
+Standstill (`standstill_speed_m_s`). The RFOB removes the nominal friction F_c tanh(q̇/v_s) + B q̇
+(4.7, v_s = 1 mm/s); at rest the device sticks and the actual friction is anywhere in ±F_c, which
+f̂ then carries (up to 0.35 N at rest on the LM2070, ±0.1 N in motion). Rows with
+|q̇| < `standstill_speed_m_s` (default 3 v_s, where the compensation reaches 99.5 % of F_c) are
+therefore filtered but not fed: a static hold in contact teaches the estimator the stiction,
+not the environment, and would also wind up the forgetting estimator.
+
 Restart at a new contact (`reset_on_contact`): the estimator restarts with P = P0 (and empty
 windows) but from the last θ̂, so the rendered environment does not drop to zero while the new
 episode converges. By default (None) this happens for models whose regressor is relative to the
@@ -47,6 +54,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 
+from teleop_core.control.observers import FrictionModel
 from teleop_core.errors import ConfigError
 from teleop_core.estimation.contact_models import (
     AffineSpringDamper,
@@ -63,6 +71,8 @@ DEFAULT_ACCELERATION_CUTOFF_RAD_S = 2.0 * math.pi * 50.0
 CONTACT_LATCHES = ("crossing", "refined")
 """Where q_e is placed: the thesis' threshold crossing, or the model-refined touch position."""
 
+STANDSTILL_SPEED_M_S = 3.0 * FrictionModel.smoothing_velocity_m_s
+"""Below this speed (m/s) rows are not fed: the RFOB force carries the stiction (module doc)."""
 SURFACE_FIT_FORGETTING = 0.999
 """λ of the refined latch's affine surface fit."""
 _UNMATCHED_LAG_S = 5e-3
@@ -93,6 +103,7 @@ class EnvironmentEstimator:
         settling_time_constants: float = 3.0,
         contact_latch: str = "crossing",
         refine_after_s: float = 0.02,
+        standstill_speed_m_s: float = STANDSTILL_SPEED_M_S,
     ) -> None:
         if estimator.n_params != len(model.parameter_names):
             raise ConfigError(
@@ -130,6 +141,12 @@ class EnvironmentEstimator:
         if not (isinstance(refine_after_s, int | float) and math.isfinite(refine_after_s)
                 and refine_after_s >= 0.0):
             raise ConfigError(f"refine_after_s must be finite and ≥ 0 s, got {refine_after_s!r}")
+        if not (isinstance(standstill_speed_m_s, int | float)
+                and math.isfinite(standstill_speed_m_s) and standstill_speed_m_s >= 0.0):
+            raise ConfigError(
+                f"standstill_speed_m_s must be finite and ≥ 0 m/s, got {standstill_speed_m_s!r}"
+            )
+        self.standstill_speed_m_s = float(standstill_speed_m_s)
         self.contact_latch = contact_latch
         self.refine_after_s = float(refine_after_s)
         self._refine = contact_latch == "refined" and not model.estimates_contact_position
@@ -257,6 +274,8 @@ class EnvironmentEstimator:
             if stamp < self._settled_at:
                 return
         self._restart = False
+        if abs(velocity) < self.standstill_speed_m_s:
+            return
         if math.isnan(self._rows_since):
             self._rows_since = stamp
         self.estimator.update(phi, force)
@@ -355,6 +374,8 @@ def make_environment_estimator(
     contact_latch: str = "crossing",
     refine_after_s: float = 0.02,
     model_options: Mapping[str, float] | None = None,
+    directional_forgetting: bool = True,
+    standstill_speed_m_s: float = STANDSTILL_SPEED_M_S,
 ) -> EnvironmentEstimator:
     """Build a complete estimator from names and options; bad values raise ConfigError.
 
@@ -362,8 +383,9 @@ def make_environment_estimator(
     averaged_rls (default 10) and sliding_window_rls (default 500); None means the estimator's
     default. `p0` (scalar P0 diagonal) defaults to the model's `initial_covariance`.
     `force_lag_rad_s` is the RFOB bandwidth g_r for filter matching (None: off), with
-    `settling_time_constants`, `contact_latch` ("crossing" or "refined") and `refine_after_s`
-    as in `EnvironmentEstimator`.
+    `settling_time_constants`, `contact_latch` ("crossing" or "refined"), `refine_after_s` and
+    `standstill_speed_m_s` as in `EnvironmentEstimator`; `directional_forgetting` (rls and
+    averaged_rls) as in `rls`.
     """
     contact_model = make_contact_model(model, **dict(model_options or {}))
     options: dict[str, object] = {
@@ -372,6 +394,8 @@ def make_environment_estimator(
     }
     if forgetting is not None:
         options["forgetting"] = forgetting
+    if estimator != "sliding_window_rls":
+        options["directional_forgetting"] = directional_forgetting
     if window is not None:
         options["window"] = window
     est = make_estimator(estimator, len(contact_model.parameter_names), **options)
@@ -386,4 +410,5 @@ def make_environment_estimator(
         settling_time_constants=settling_time_constants,
         contact_latch=contact_latch,
         refine_after_s=refine_after_s,
+        standstill_speed_m_s=standstill_speed_m_s,
     )

@@ -22,6 +22,20 @@ value); otherwise it is an ordinary λ = 1 step, so under poor excitation P stay
 covariance_limit/λ in those units instead of growing like λ^{−N}. Running window sums are
 recomputed exactly from the buffer once every r samples, which bounds rounding drift.
 
+Directional forgetting (`directional_forgetting=True`, rls and averaged_rls; after Bittanti,
+Bolzern & Campi, IEEE TAC 35(12), 1990). Exponential forgetting discounts the information
+R = P⁻¹ in every direction, also in those the current rows do not excite: in a static contact
+hold (q̇ ≈ 0) the damping, and in an affine fit the split between stiffness and offset, are
+forgotten and then follow the noise (wind-up). Directional forgetting discounts only the
+information along the current row,
+
+    R ← R − (1 − λ) φ φᵀ / (φᵀ P φ) + φ φᵀ        (R − (1−λ)φφᵀ/φᵀPφ ⪰ λR, so R stays > 0)
+
+which keeps the gain K = P φ / (λ + φᵀPφ) of the standard recursion and changes only the
+covariance step: P ← P − s K φᵀ P with s = 1 − (1 − λ)/(φᵀPφ), no division by λ. In a direction
+the rows keep exciting, information settles where it would under exponential forgetting; in one
+they stop exciting, it is kept. σ̂² still forgets at λ (J and N_eff below).
+
 `uncertainty()` is the one-standard-deviation error of θ, sqrt(diag(P) σ̂²), with σ̂² the residual
 variance estimate J/(N_eff − n): J is the minimised (weighted) cost and N_eff = Σ λ^k the
 effective sample count (NaN until N_eff > n). It is exact for λ = 1 and the window.
@@ -162,12 +176,15 @@ class _Recursion(ABC):
     λ_k being the forgetting actually applied (1 when the anti-windup bound holds it off).
     """
 
-    __slots__ = ("cost", "forgetting", "limit", "p0", "weight")
+    __slots__ = ("cost", "directional", "forgetting", "limit", "p0", "weight")
 
-    def __init__(self, forgetting: float, limit: float, p0: tuple[float, ...]) -> None:
+    def __init__(
+        self, forgetting: float, limit: float, p0: tuple[float, ...], directional: bool
+    ) -> None:
         self.forgetting = forgetting
         self.limit = limit
         self.p0 = p0
+        self.directional = directional
         self.cost = 0.0
         self.weight = 0.0
 
@@ -195,8 +212,10 @@ class _Recursion(ABC):
 class _Recursion2(_Recursion):
     __slots__ = ("_p", "_t", "_w")
 
-    def __init__(self, forgetting: float, limit: float, p0: tuple[float, ...]) -> None:
-        super().__init__(forgetting, limit, p0)
+    def __init__(
+        self, forgetting: float, limit: float, p0: tuple[float, ...], directional: bool
+    ) -> None:
+        super().__init__(forgetting, limit, p0, directional)
         self._w = (1.0 / p0[0], 1.0 / p0[1])
 
     def _load(self, theta0: tuple[float, ...]) -> None:
@@ -219,7 +238,9 @@ class _Recursion2(_Recursion):
         k0 = g0 * inv
         k1 = g1 * inv
         self._t = (t0 + k0 * e, t1 + k1 * e)
-        f = 1.0 / lam
+        s, f = _shares(lam, den, self.directional)
+        k0 *= s
+        k1 *= s
         self._p = ((p00 - k0 * g0) * f, (p01 - k0 * g1) * f, (p11 - k1 * g1) * f)
         self.cost = lam * (self.cost + e * e * inv)
         self.weight = lam * self.weight + 1.0
@@ -236,8 +257,10 @@ class _Recursion2(_Recursion):
 class _Recursion3(_Recursion):
     __slots__ = ("_p", "_t", "_w")
 
-    def __init__(self, forgetting: float, limit: float, p0: tuple[float, ...]) -> None:
-        super().__init__(forgetting, limit, p0)
+    def __init__(
+        self, forgetting: float, limit: float, p0: tuple[float, ...], directional: bool
+    ) -> None:
+        super().__init__(forgetting, limit, p0, directional)
         self._w = (1.0 / p0[0], 1.0 / p0[1], 1.0 / p0[2])
 
     def _load(self, theta0: tuple[float, ...]) -> None:
@@ -262,7 +285,10 @@ class _Recursion3(_Recursion):
         k1 = g1 * inv
         k2 = g2 * inv
         self._t = (t0 + k0 * e, t1 + k1 * e, t2 + k2 * e)
-        f = 1.0 / lam
+        s, f = _shares(lam, den, self.directional)
+        k0 *= s
+        k1 *= s
+        k2 *= s
         self._p = (
             (p00 - k0 * g0) * f,
             (p01 - k0 * g1) * f,
@@ -286,8 +312,10 @@ class _Recursion3(_Recursion):
 class _RecursionN(_Recursion):
     __slots__ = ("_p", "_t", "_w")
 
-    def __init__(self, forgetting: float, limit: float, p0: tuple[float, ...]) -> None:
-        super().__init__(forgetting, limit, p0)
+    def __init__(
+        self, forgetting: float, limit: float, p0: tuple[float, ...], directional: bool
+    ) -> None:
+        super().__init__(forgetting, limit, p0, directional)
         self._w = 1.0 / np.asarray(p0)
 
     def _load(self, theta0: tuple[float, ...]) -> None:
@@ -306,9 +334,10 @@ class _RecursionN(_Recursion):
         if not math.isfinite(e + den):  # overflow
             return False
         self._t += g * (e / den)
-        P -= np.outer(g, g) * (1.0 / den)  # g gᵀ keeps P exactly symmetric
-        if lam != 1.0:
-            P *= 1.0 / lam
+        s, f = _shares(lam, den, self.directional)
+        P -= np.outer(g, g) * (s / den)  # g gᵀ keeps P exactly symmetric
+        if f != 1.0:
+            P *= f
         self.cost = lam * (self.cost + e * e / den)
         self.weight = lam * self.weight + 1.0
         return True
@@ -320,9 +349,23 @@ class _RecursionN(_Recursion):
         return self._p.copy()
 
 
-def _recursion(n: int, forgetting: float, limit: float, p0: tuple[float, ...]) -> _Recursion:
+def _shares(lam: float, den: float, directional: bool) -> tuple[float, float]:
+    """(s, f) of the covariance step P ← (P − s·P φ φᵀ P / den) · f, den = λ + φᵀPφ.
+
+    Exponential forgetting: s = 1, f = 1/λ. Directional: s = 1 − (1 − λ)/φᵀPφ, f = 1, which
+    forgets only the information along φ (module doc); s = 1 when φᵀPφ = 0 (φ = 0).
+    """
+    if not directional or lam == 1.0:
+        return 1.0, 1.0 / lam
+    r = den - lam
+    return (1.0 - (1.0 - lam) / r if r > 0.0 else 1.0), 1.0
+
+
+def _recursion(
+    n: int, forgetting: float, limit: float, p0: tuple[float, ...], directional: bool
+) -> _Recursion:
     kind = {2: _Recursion2, 3: _Recursion3}.get(n, _RecursionN)
-    return kind(forgetting, limit, p0)
+    return kind(forgetting, limit, p0, directional)
 
 
 class _Ring:
@@ -365,13 +408,19 @@ class _RecursiveBase:
         p0: float | Sequence[float],
         covariance_limit: float | None,
         theta0: Sequence[float] | None,
+        directional_forgetting: bool,
     ) -> None:
         self._n = _n_params(n_params)
         self.forgetting = _forgetting(forgetting)
+        if not isinstance(directional_forgetting, bool):
+            raise ConfigError(
+                f"directional_forgetting must be True or False, got {directional_forgetting!r}"
+            )
+        self.directional_forgetting = directional_forgetting
         self._theta0 = _theta(theta0, self._n)
         self._rec = _recursion(
             self._n, self.forgetting, _covariance_limit(covariance_limit, self._n),
-            _p0(p0, self._n),
+            _p0(p0, self._n), self.directional_forgetting,
         )
         self._rec.restart(self._theta0)
         self._samples = 0
@@ -412,7 +461,8 @@ class _RecursiveBase:
 
 
 class RecursiveLeastSquares(_RecursiveBase):
-    """Single-sample RLS with forgetting factor λ (5.11–5.13, standard form, see module doc)."""
+    """Single-sample RLS with forgetting factor λ (5.11–5.13, standard form, see module doc);
+    exponential forgetting as in the thesis, or directional (`directional_forgetting`)."""
 
     name = "rls"
 
@@ -424,8 +474,11 @@ class RecursiveLeastSquares(_RecursiveBase):
         p0: float | Sequence[float] = DEFAULT_P0,
         covariance_limit: float | None = None,
         theta0: Sequence[float] | None = None,
+        directional_forgetting: bool = False,
     ) -> None:
-        super().__init__(n_params, forgetting, p0, covariance_limit, theta0)
+        super().__init__(
+            n_params, forgetting, p0, covariance_limit, theta0, directional_forgetting
+        )
 
     def update(self, phi: Sequence[float], y: float) -> None:
         try:
@@ -455,8 +508,11 @@ class AveragedRLS(_RecursiveBase):
         p0: float | Sequence[float] = DEFAULT_P0,
         covariance_limit: float | None = None,
         theta0: Sequence[float] | None = None,
+        directional_forgetting: bool = False,
     ) -> None:
-        super().__init__(n_params, forgetting, p0, covariance_limit, theta0)
+        super().__init__(
+            n_params, forgetting, p0, covariance_limit, theta0, directional_forgetting
+        )
         self.window = _window(window, self._n)
         self._ring = _Ring(self.window)
         self._sums = [0.0] * (self._n + 1)
