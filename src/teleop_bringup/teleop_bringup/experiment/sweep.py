@@ -121,7 +121,8 @@ def figure(rows: Sequence[dict[str, Any]], title: str, path: Path) -> Path:
     fig, axes = plt.subplots(1, 2, figsize=(12, 5), sharey=True)
     keys = sorted({(r["feedback"], r["passivity"]) for r in rows})
     panels = (("force_transparency_rmse_n", "all contacts"),
-              ("force_transparency_rmse_known_n", "contacts entered with an estimate"))
+              ("force_transparency_rmse_known_n",
+               "known contacts (entered with an estimate or a force)"))
     for ax, (column, label) in zip(axes, panels, strict=True):
         for feedback, passive in keys:
             sel = sorted(
