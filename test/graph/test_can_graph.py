@@ -1,24 +1,34 @@
 """The `can` graph: the default loop with both devices behind CANopen (emulated CiA 402 drives).
 
-Runs a short scenario through `default` (sim nodes) and through `can` (per site an emulated
-drive on its own udp_multicast port and a `teleop_hardware_node`), both at the `can` config's
-rate (500 Hz: the 1 kHz CAN graph does not fit two cores, docs/hardware.md), and checks that
-the CAN graph connects, that the loop runs (both device topics at about the configured rate,
-neither controller in its safe state once the scenario runs) and that its closed-loop metrics
-(position tracking RMSE, force transparency RMSE with the drives' ground truth) stay within a
-noise band of the sim-node run. docs/hardware.md ("Full graph through CAN") lists measured
-numbers.
+Runs a short scenario through `default` (sim nodes, with the drives' one-period setpoint
+latency: SETPOINT_LATENCY) and through `can` (per site an emulated drive on its own
+udp_multicast port and a `teleop_hardware_node`), both at TEST_RATE_HZ (250 Hz; the `can`
+config's 500 Hz leaves the two cores no headroom, docs/hardware.md), and checks that the CAN
+graph connects, that the loop runs (both device topics at about the configured rate, neither
+controller in its safe state once the scenario runs) and that its closed-loop metrics (position
+tracking RMSE, force transparency RMSE with the drives' ground truth) stay within a noise band
+of the sim-node run. docs/hardware.md ("Full graph through CAN") lists measured numbers.
+
+Robustness on two shared cores: the rate (and port) overrides go into a params file written
+once (not Graph's `overrides=`, whose file is rewritten while processes start); the scenario
+starts only once both controllers report being out of their safe state; "engaged" is judged
+by the controllers' own counters as well as by what the probe saw; and a run whose probe was
+starved (under MIN_COVERAGE of some stream) is measured once more, since its metrics would
+measure the probe's gaps. Each run prints what it measured, the probe's coverage and the CPU
+of every process, and keeps its recording (recording.npz) in the run's directory.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
+import os
 import random
 import time
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 import yaml
 from diagnostic_msgs.msg import DiagnosticArray
@@ -34,38 +44,59 @@ from teleop_bringup.graph import Graph, GraphConfig, load_config, observe, watch
 from teleop_core.contract import EVENT_QOS
 from teleop_core.node_runtime import DIAGNOSTICS_TOPIC
 
-from teleop_core import topics
-
-pytestmark = [
-    pytest.mark.ros,
-    pytest.mark.skip(
-        reason="flaky (issue 6): at 500 Hz the CAN loop closes and matches `default` in most "
-        "runs on this 2-core machine, but 4 of 9 runs failed (twice a default-run node crashing "
-        "or hanging at shutdown, once a >50 ms command-link stall in the can run under other "
-        "load, once not recorded), and 3 of 8 measurement runs fell outside the band while other "
-        "work loaded the machine; docs/hardware.md has the figures; remove this mark and run "
-        "`pytest -s test/graph/test_can_graph.py` to measure"
-    ),
-]
+pytestmark = pytest.mark.ros
 
 DOMAIN_ID = 75
 DURATION_S = 6.0
 """Scenario span: rest until 1 s, then the operator's A(1 − cos) pushes the slave into the
 sponge at 10 mm from about 1.5 s on."""
 TAIL_S = 0.5
+ENGAGED_FROM_S = 0.5
+"""After 0.5 s of scenario time the link has been up for longer than the watchdogs: from then
+on neither controller may be in its safe state."""
+TEST_RATE_HZ = 250.0
+"""Rate of both runs (Hz). The `can` config's 500 Hz takes 165–180 % of the two cores, and one
+run in four or five then has a controller stall past its 50 ms watchdog (a scheduling stall:
+the metrics of such a run are its outage); at 250 Hz the graph leaves headroom.
+docs/hardware.md has the 500 Hz figures."""
+SETPOINT_LATENCY = 1
+"""Device periods the sim nodes of the `default` run hold a command back (their
+`setpoint_latency`): a CiA 402 drive in CST applies a setpoint at the SYNC after it arrives,
+one period later than a sim node does by default. Without it the CAN path tracks 0.2 mm worse
+at 500 Hz (docs/hardware.md), which is the drive's timing, not the CAN path's."""
 DEVICES = {"default": ("/master/sim", "/slave/sim"),
            "can": ("/master/hardware", "/slave/hardware")}
 """The device nodes of each config (their /diagnostics count the samples they published)."""
+CONTROLLERS = ("/master/controller", "/slave/controller")
 MIN_RATE_FRACTION = 0.9
 """Device samples per second, at least, as a fraction of the configured rate (counted by the
 device nodes themselves: the probe, under normal scheduling, may miss messages)."""
+MIN_COVERAGE = 0.5
+"""Fraction of each recorded stream's samples over the scenario that the probe must have seen
+for the run's metrics to count. The probe runs under normal scheduling below the SCHED_FIFO
+graph; on two loaded cores it can be starved for 100-500 ms at a time (seen: 17-44 % of the
+samples in a `can` run), and the metrics of such a run measure the gaps, not the loop."""
 POSITION_BAND_M = 0.1e-3
-"""|RMSE_can − RMSE_default| allowed for position tracking (m): 3 × the run-to-run range of
-`default` itself (0.288–0.316 mm over 7 runs at 500 Hz, docs/hardware.md), rounded up. The
-CAN path adds 1-2 periods of command → state latency and runs its own noise streams."""
-FORCE_BAND_N = 0.15
-"""|RMSE_can − RMSE_default| allowed for force transparency (N): 3 × the range of `default`
-(1.220–1.260 N over the same runs), rounded up."""
+"""|RMSE_can − RMSE_default| allowed for position tracking (m) at TEST_RATE_HZ: 2.4× the range
+of `default` (0.884–0.925 mm over 6 runs), 1.3× that of `can` (0.878–0.956 mm). Without the
+setpoint latency in `default` the difference is ≈ 0.4 mm (docs/hardware.md)."""
+FORCE_BAND_N = 0.1
+"""|RMSE_can − RMSE_default| allowed for force transparency (N): 1.7× the range of `can`
+(1.162–1.220 N over the same runs; `default` 1.184–1.193 N)."""
+
+
+@dataclasses.dataclass
+class Run:
+    """What one config's run measured."""
+
+    metrics: dict[str, Any]
+    rates: dict[str, float]
+    """Device samples per second, from the device nodes' own counters."""
+    engaged: dict[str, bool]
+    """Per controller: out of its safe state from ENGAGED_FROM_S on, by its own /diagnostics
+    (safe transitions counted by the node) and by what the probe saw (NaN prediction / echo)."""
+    coverage: dict[str, float]
+    """Per recorded stream: fraction of its samples over the scenario the probe saw."""
 
 
 def _isolated(config: GraphConfig) -> tuple[GraphConfig, dict[str, dict[str, Any]]]:
@@ -84,6 +115,18 @@ def _isolated(config: GraphConfig) -> tuple[GraphConfig, dict[str, dict[str, Any
     return dataclasses.replace(config, processes=tuple(processes)), overrides
 
 
+def _with_params(config: GraphConfig, values: dict[str, dict[str, Any]], path: Path
+                 ) -> GraphConfig:
+    """`config` with one more params file (`values`, per node), written once before any
+    process starts. (Graph's `overrides=` rewrites its overrides file at every spawn, and a
+    process already started can read it in between, empty: it then runs on the defaults, e.g.
+    a sim node at 1 kHz, seen once here.)"""
+    doc = {node: {"ros__parameters": v} for node, v in values.items()}
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(yaml.safe_dump(doc, sort_keys=False), encoding="utf-8")
+    return dataclasses.replace(config, params=(*config.params, path))
+
+
 def rate_hz(config: GraphConfig) -> float:
     """The `/**` rate_hz of `config` (its params files in order, the last one wins)."""
     rate = math.nan
@@ -93,79 +136,134 @@ def rate_hz(config: GraphConfig) -> float:
     return rate
 
 
-def _run(name: str, rate: float, tmp_path: Path
-         ) -> tuple[dict[str, Any], dict[str, float], dict[str, bool]]:
-    """Metrics, device samples per scenario second, and whether each controller left its safe
-    state for good, of a DURATION_S run of config `name` with every node at `rate` Hz."""
+def _cpu_s(pid: int | None) -> float:
+    """CPU time (user + system, s) of process `pid` so far."""
+    fields = Path(f"/proc/{pid}/stat").read_text(encoding="utf-8").rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def _spans(t: np.ndarray, mask: np.ndarray) -> list[tuple[float, float]]:
+    """(first, last) scenario times of the runs of True in `mask`."""
+    edges = np.flatnonzero(np.diff(np.concatenate(([0], mask.astype(np.int8), [0]))))
+    return [(round(float(t[a]), 3), round(float(t[b - 1]), 3))
+            for a, b in zip(edges[::2], edges[1::2], strict=True)]
+
+
+def _run(name: str, rate: float, tmp_path: Path) -> Run:
+    """One DURATION_S run of config `name` with every node at `rate` Hz."""
     config = load_config(name)
-    overrides: dict[str, dict[str, Any]] = {}
+    params: dict[str, dict[str, Any]] = {}
     if name == "can":
-        config, overrides = _isolated(config)
+        config, params = _isolated(config)
     for p in config.processes:
-        overrides.setdefault(p.node, {})["rate_hz"] = rate
+        params.setdefault(p.node, {})["rate_hz"] = rate
+    if name == "default":
+        for node in DEVICES[name]:
+            params[node]["setpoint_latency"] = SETPOINT_LATENCY
+    run_dir = tmp_path / name
+    config = _with_params(config, params, run_dir / "test.params.yaml")
     setup = build_teleoperation("thesis-6.2.5-2",
                                 scenario_values(config.params, DURATION_S, rate))
-    with Graph(config, domain_id=DOMAIN_ID, overrides=overrides,
-               run_dir=tmp_path / name) as g:
+    with Graph(config, domain_id=DOMAIN_ID, run_dir=run_dir) as g:
         counts: dict[str, list[tuple[float, int]]] = {n: [] for n in DEVICES[name]}
+        safety: dict[str, list[tuple[float, bool, int]]] = {n: [] for n in CONTROLLERS}
 
         def on_diagnostics(msg: DiagnosticArray) -> None:
+            stamp = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
             for st in msg.status:
+                values = {kv.key: kv.value for kv in st.values}
                 if st.name in counts:
-                    values = {kv.key: kv.value for kv in st.values}
-                    stamp = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
                     counts[st.name].append((stamp, int(values["samples"])))
+                elif st.name in safety:
+                    safety[st.name].append(
+                        (stamp, values["safe"] == "true", int(values["safe_transitions"])))
 
         g.node.create_subscription(DiagnosticArray, DIAGNOSTICS_TOPIC, on_diagnostics,
                                    EVENT_QOS)
         took = g.wait_connected(40.0)
+        # Connected is the topology; the links come up after it (a hardware node may still be
+        # configuring): start once both controllers have reported being out of the safe state,
+        # so that there is a report of theirs before ENGAGED_FROM_S to count from.
+        took += g.spin_until(lambda: all(r and not r[-1][1] for r in safety.values()), 20.0,
+                             "both controllers out of their safe state")
         statuses = watch(g)
-        obs = observe(g, [*JOINT_TOPICS, topics.SLAVE_DEVICE_STATE], WRENCH_TOPICS)
+        obs = observe(g, JOINT_TOPICS, WRENCH_TOPICS)
         epoch = g.start_scenario()
         start = time.monotonic()
+        cpu0 = {n: _cpu_s(proc.pid) for n, proc in g.processes.items()}
         g.spin_until(lambda: g.now() >= epoch + DURATION_S + TAIL_S, DURATION_S + 20.0,
                      "the end of the scenario")
         wall = time.monotonic() - start
+        cpu = {n: round(100.0 * (_cpu_s(proc.pid) - cpu0[n]) / wall)
+               for n, proc in g.processes.items()}
         hardware = {n: dict(s) for n, s in statuses.items() if n.endswith("/hardware")}
     assert g.result.status == dict.fromkeys(g.processes, 0), g.result
     rec = live_recording(obs.joint, obs.wrench, epoch, setup, wall)
+    signals: dict[str, Any] = {k: rec[k] for k in rec.signals}
+    np.savez_compressed(run_dir / "recording.npz", **signals)  # for a look after a failure
     metrics = compute_metrics(rec)
     rates = {}
     for node, seen in counts.items():
         (t0, n0), (t1, n1) = seen[0], seen[-1]
         assert t1 - t0 >= 1.0, f"{node}: too few diagnostics"
         rates[node] = (n1 - n0) / (t1 - t0)
-    observed = {t: len(obs.joint[t]) / (DURATION_S + TAIL_S) for t in
-                (topics.MASTER_DEVICE_STATE, topics.SLAVE_DEVICE_STATE)}
-    # After 0.5 s of scenario time the link has been up for longer than the watchdogs: from
-    # then on the master predicts (no NaN prediction) and the slave applies commands (echo).
-    late = rec["t"] >= 0.5
-    engaged = {
-        "master": not bool(rec["master_safe"][late].any()),
-        "slave": not bool(rec["slave_safe"][late].any()),
-    }
-    print(f"{name}: connected in {took:.1f} s; device samples/s {rates}, seen by the probe "
-          f"{observed}; "
+    coverage, gaps = {}, {}
+    for topic, samples in obs.joint.items():
+        t = np.sort([s.stamp - epoch for s in samples])
+        t = t[(t >= 0.0) & (t <= DURATION_S)]
+        coverage[topic] = round(len(t) / (DURATION_S * rate), 3)
+        gaps[topic] = round(1e3 * float(np.max(np.diff(t), initial=0.0)), 1)
+    late = rec["t"] >= ENGAGED_FROM_S
+    probe_safe = {"master": _spans(rec["t"], late & (rec["master_safe"] > 0)),
+                  "slave": _spans(rec["t"], late & (rec["slave_safe"] > 0))}
+    engaged = {}
+    for site, controller in zip(("master", "slave"), CONTROLLERS, strict=True):
+        # The node's own count: unchanged from its last report at or before ENGAGED_FROM_S
+        # (by then out of the safe state) to its last one, which still reports engaged.
+        reports = safety[controller]
+        before = [r for r in reports if r[0] <= epoch + ENGAGED_FROM_S]
+        own = bool(before) and not before[-1][1] and not reports[-1][1] \
+            and reports[-1][2] == before[-1][2]
+        engaged[site] = own and not probe_safe[site]
+    print(f"{name}: connected in {took:.1f} s; device samples/s "
+          f"{ {n: round(r, 1) for n, r in rates.items()} }; "
           f"position RMSE {metrics['position_rmse_m'] * 1e3:.3f} mm, force transparency RMSE "
           f"{metrics['force_transparency_rmse_n']:.3f} N over {metrics['samples_contact']} "
           f"contact samples, peak contact force {metrics['peak_contact_force_n']:.2f} N; "
+          f"engaged {engaged} (safe spans seen by the probe {probe_safe}, controllers' "
+          f"reports (stamp − epoch, safe, transitions) "
+          f"{ {c: [(round(t - epoch, 1), sf, n) for t, sf, n in v] for c, v in safety.items()} }); "
+          f"probe coverage {coverage}, longest gaps (ms) {gaps}; CPU % of a core {cpu}; "
           f"{hardware}")
-    return metrics, rates, engaged
+    return Run(metrics, rates, engaged, coverage)
 
 
 def test_can_graph_matches_the_sim_graph(tmp_path: Path) -> None:
-    rate = rate_hz(load_config("can"))
-    sim, sim_rates, sim_engaged = _run("default", rate, tmp_path)
-    can, can_rates, can_engaged = _run("can", rate, tmp_path)
+    rate = TEST_RATE_HZ
+    assert rate <= rate_hz(load_config("can"))
+    runs = {}
+    for name in ("default", "can"):
+        run = _run(name, rate, tmp_path / "1")
+        if min(run.coverage.values()) < MIN_COVERAGE or not all(run.engaged.values()):
+            # The probe was starved, or a controller stalled past its watchdog: the metrics
+            # measure the machine's scheduling, not the graph. Measure once more; a second
+            # such run fails below.
+            print(f"{name}: probe coverage {run.coverage}, engaged {run.engaged}: "
+                  "measuring again")
+            run = _run(name, rate, tmp_path / "2")
+        runs[name] = run
+    sim, can = runs["default"], runs["can"]
 
-    for rates in (sim_rates, can_rates):
-        assert all(r >= MIN_RATE_FRACTION * rate for r in rates.values()), rates
-    assert sim_engaged == {"master": True, "slave": True}
-    assert can_engaged == {"master": True, "slave": True}
-    for m in (sim, can):
-        assert m["stable"]
-        assert m["samples_contact"] > 0  # the sponge was reached, so transparency is measured
-        assert math.isfinite(m["force_transparency_rmse_n"])
-    assert abs(can["position_rmse_m"] - sim["position_rmse_m"]) <= POSITION_BAND_M
-    assert abs(can["force_transparency_rmse_n"] - sim["force_transparency_rmse_n"]) \
-        <= FORCE_BAND_N
+    for run in (sim, can):
+        assert min(run.coverage.values()) >= MIN_COVERAGE, run.coverage
+        assert all(r >= MIN_RATE_FRACTION * rate for r in run.rates.values()), run.rates
+    assert sim.engaged == {"master": True, "slave": True}
+    assert can.engaged == {"master": True, "slave": True}
+    for run in (sim, can):
+        assert run.metrics["stable"]
+        assert run.metrics["samples_contact"] > 0  # the sponge was reached: transparency counts
+        assert math.isfinite(run.metrics["force_transparency_rmse_n"])
+    assert abs(can.metrics["position_rmse_m"] - sim.metrics["position_rmse_m"]) \
+        <= POSITION_BAND_M
+    assert abs(can.metrics["force_transparency_rmse_n"]
+               - sim.metrics["force_transparency_rmse_n"]) <= FORCE_BAND_N

@@ -5,6 +5,7 @@ import math
 import random
 import subprocess
 import sys
+import threading
 import time
 import uuid
 from collections.abc import Callable, Iterator
@@ -115,6 +116,43 @@ def test_no_drive_at_the_node_id(bench: Bench) -> None:
     c = bench.client(DriveConfig(node_id=5))
     with pytest.raises(DriveError, match="node 5"):
         c.connect()
+    assert not c.connected
+
+
+def test_connect_waits_for_a_drive_that_boots_later() -> None:
+    """A master started together with its drive may ask before the drive is on the bus: it
+    asks again until `connect_timeout_s`, and connects once the drive is there."""
+    channel = f"late-{uuid.uuid4().hex}"
+    client = DriveClient(BusConfig("virtual", channel), DriveConfig(connect_timeout_s=10.0),
+                         limits())
+    drives: list[EmulatedDrive] = []
+
+    def boot_later() -> None:
+        time.sleep(0.7)  # > 2 SDO timeouts (0.3 s each)
+        plant = SimulatedDevice(LinearMotor(rng=np.random.default_rng(0)), FreeSpace())
+        drives.append(EmulatedDrive.on_bus(plant, BusConfig("virtual", channel)))
+
+    booting = threading.Thread(target=boot_later)
+    booting.start()
+    try:
+        start = time.monotonic()
+        identity = client.connect()
+        assert time.monotonic() - start >= 0.7
+        assert identity.product_code == 0x0402000A
+        client.configure()  # the drive reached PRE-OPERATIONAL: configure works as usual
+    finally:
+        booting.join()
+        client.disconnect()
+        for drive in drives:
+            drive.close()
+
+
+def test_connect_gives_up_after_the_timeout(bench: Bench) -> None:
+    c = bench.client(DriveConfig(node_id=5, connect_timeout_s=0.8))
+    start = time.monotonic()
+    with pytest.raises(DriveError, match=r"node 5: no identity: .*No SDO.*asked for 0.8 s"):
+        c.connect()
+    assert 0.8 <= time.monotonic() - start < 5.0
     assert not c.connected
 
 

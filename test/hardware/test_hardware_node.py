@@ -6,6 +6,7 @@ and bus opened here is closed by the fixtures.
 
 import math
 import os
+import random
 import signal
 import subprocess
 import sys
@@ -26,7 +27,7 @@ from std_srvs.srv import Trigger
 from teleop_core.contract import CONTROL_QOS, from_joint_state, to_joint_state
 from teleop_core.errors import ConfigError
 from teleop_core.samples import JointSample
-from teleop_hardware.node import HardwareDeviceNode
+from teleop_hardware.node import EXIT_AUTOSTART_FAILED, HardwareDeviceNode
 from teleop_hardware.profile import SAFE_STATES, TARGET_TORQUE, DriveFault, DriveState
 from teleop_hardware.safety import Trip
 
@@ -35,6 +36,8 @@ pytestmark = pytest.mark.ros
 SUCCESS = TransitionCallbackReturn.SUCCESS
 DOMAIN_ID = 47
 """This file's DDS domain (others: test_bag_record_play 93)."""
+NO_DRIVE_DOMAIN_ID = 48
+"""Domain of the node processes that find no drive (they must not meet anything of ours)."""
 
 
 @pytest.fixture(scope="module")
@@ -361,3 +364,35 @@ def test_console_script_autostarts_and_stops_on_sigint(context: Context) -> None
             proc.wait()
         executor.shutdown()
         listener.destroy_node()
+
+
+@pytest.mark.parametrize("interface", ["virtual", "udp_multicast"])
+def test_autostart_without_a_drive_exits_with_a_clear_error(interface: str) -> None:
+    """`teleop_hardware_node` with autostart and nobody answering on its bus: after asking for
+    `connect_timeout_s`, one error line naming the node id and the SDO timeout, exit status 3,
+    no traceback."""
+    script = os.path.join(os.path.dirname(sys.executable), "teleop_hardware_node")
+    env = dict(os.environ, ROS_DOMAIN_ID=str(NO_DRIVE_DOMAIN_ID),
+               ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    bus = (f"can.channel:=nobody-{uuid.uuid4().hex}" if interface == "virtual"
+           else f"can.port:={random.randint(44000, 44999)}")  # no drive uses these ports
+    proc = subprocess.Popen(
+        [script, "--ros-args", "-r", "__ns:=/slave", "-r", "__node:=no_drive",
+         "-p", f"can.interface:={interface}", "-p", bus, "-p", "node_id:=5",
+         "-p", "connect_timeout_s:=1.5", "-p", "autostart:=true"],
+        env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+    )
+    start = time.monotonic()
+    try:
+        _, log = proc.communicate(timeout=30.0)  # 1.5 s of asking, start-up a few s
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == EXIT_AUTOSTART_FAILED, log
+    assert "Traceback" not in log, log
+    assert "configure failed: node 5: no identity" in log, log
+    assert "No SDO response received" in log, log
+    assert "(asked for 1.5 s)" in log, log
+    assert time.monotonic() - start >= 1.5
+    assert "teleop_hardware_node: error: autostart: configure failed" in log, log

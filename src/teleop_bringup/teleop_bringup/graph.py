@@ -20,9 +20,10 @@ the graph is connected, the topology that counts as connected, and the time mode
 ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST and the Fast DDS profile `FASTDDS_PROFILE` (and
 PR_SET_PDEATHSIG, so no process outlives the harness; SCHED_FIFO where the config asks and the
 user may), waits for the topology from a probe node, sets the common `epoch`, watches the
-processes while it spins the probe, and stops everything with SIGINT, then SIGTERM, then
-SIGKILL. A process that exits on its own is a `NodeFailedError` naming it, with its last stderr
-lines. docs/nodes.md describes the graph, its time modes and its measured timing.
+processes while it spins the probe, and stops everything with SIGINT, then SIGTERM, then SIGKILL
+(after asking for the Python stacks of what still runs: `STACK_DUMP_SIGNAL`). A process that
+exits on its own is a `NodeFailedError` naming it, with its last stderr lines. docs/nodes.md
+describes the graph, its time modes and its measured timing.
 """
 
 from __future__ import annotations
@@ -61,7 +62,12 @@ from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 from teleop_core.contract import CONTROL_QOS, ENVIRONMENT_QOS, EVENT_QOS, from_environment_msg
 from teleop_core.errors import ConfigError, TeleopError
-from teleop_core.node_runtime import DIAGNOSTICS_TOPIC, decode_joint_state, decode_wrench
+from teleop_core.node_runtime import (
+    DIAGNOSTICS_TOPIC,
+    STACK_DUMP_SIGNAL,
+    decode_joint_state,
+    decode_wrench,
+)
 from teleop_core.samples import EnvironmentEstimate, JointSample
 
 from teleop_bringup.bag_tools import record_command
@@ -82,6 +88,8 @@ STDERR_TAIL = 15
 """Lines of a failed process's stderr quoted in the report."""
 SIGINT_TIMEOUT_S = 5.0
 SIGTERM_TIMEOUT_S = 3.0
+STACK_DUMP_WAIT_S = 0.3
+"""Time a hanging process gets to write its stacks (STACK_DUMP_SIGNAL) before SIGKILL (s)."""
 POLL_S = 0.02
 """Longest probe spin between two process checks (s)."""
 _PR_SET_PDEATHSIG = 1
@@ -385,6 +393,10 @@ def stop_processes(processes: Sequence[ManagedProcess]) -> None:
         live = [p for p in live if p.running()]
         if not live:
             break
+        if sig == signal.SIGKILL:  # first the stacks of what hangs, into its stderr log
+            for p in live:
+                p.signal(STACK_DUMP_SIGNAL)
+            time.sleep(STACK_DUMP_WAIT_S)
         for p in live:
             if label:
                 p.escalated = label

@@ -23,6 +23,7 @@ ROS-specific (rclpy), so only node modules import it; the algorithms stay ROS-fr
 
 from __future__ import annotations
 
+import faulthandler
 import gc
 import math
 import os
@@ -424,36 +425,59 @@ def spin(
     except ExternalShutdownException:
         pass
     finally:
+        # Hand the node back before the executor goes: `destroy_node` waits, holding the GIL,
+        # until no one else uses the node's handle, and an executor that still has the node
+        # can hold it (seen: a sim node hanging there at the end of a run).
+        executor.remove_node(node)
         executor.shutdown()
 
 
 NodeFactory = Callable[[], tuple[Node, Wake | None]]
 
 TEARDOWN_LIMIT_S = 3.0
-"""Longest the middleware teardown may take once the node has stopped (s). Fast DDS can stall
-in it after a peer was killed; the node's work is done by then, so the process exits anyway,
-well inside the harness's SIGINT grace period."""
+"""Longest the stop may take once SIGINT or SIGTERM came (s): finishing the current callback,
+the executor's and node's destruction and the middleware teardown. Fast DDS can stall in the
+latter after a peer was killed; the node's work is done by then, so the process exits anyway
+(status 0), well inside the harness's SIGINT grace period."""
+HANG_LIMIT_S = 4.5
+"""If even that bound cannot run (a stall that holds the GIL), a C-level watchdog dumps every
+thread's Python stack to stderr and exits with status 1 this long after the signal (s)."""
+STACK_DUMP_SIGNAL = signal.SIGUSR1
+"""Dumps every thread's Python stack to stderr, whatever the process is doing (faulthandler);
+the graph harness sends it to a process that ignored SIGINT and SIGTERM before killing it."""
 
 
-def _bound_teardown(program: str) -> None:
-    """Exit the process (status 0) if destroying the node and the context stalls."""
+class _Stop:
+    """The stop flag SIGINT and SIGTERM set, and the bounds they arm (once)."""
 
-    def give_up() -> None:
-        print(f"{program}: middleware teardown stalled; exiting", file=sys.stderr, flush=True)
+    def __init__(self, program: str) -> None:
+        self.program = program
+        self.event = threading.Event()
+
+    def __call__(self, signum: int, frame: object) -> None:
+        if self.event.is_set():
+            return
+        self.event.set()
+        faulthandler.dump_traceback_later(HANG_LIMIT_S, exit=True)
+        timer = threading.Timer(TEARDOWN_LIMIT_S, self._give_up)
+        timer.daemon = True
+        timer.start()
+
+    def _give_up(self) -> None:
+        print(f"{self.program}: stop stalled for {TEARDOWN_LIMIT_S:g} s (middleware teardown); "
+              "exiting", file=sys.stderr, flush=True)
         os._exit(0)
-
-    timer = threading.Timer(TEARDOWN_LIMIT_S, give_up)
-    timer.daemon = True
-    timer.start()
 
 
 def run(program: str, build: NodeFactory, argv: Sequence[str] | None = None) -> int:
     """Console-script body: init, build the node (exit 2 on bad parameters), spin, clean up."""
+    faulthandler.enable()  # a crash in the middleware prints the Python stacks too
+    faulthandler.register(STACK_DUMP_SIGNAL, all_threads=True)
     rclpy.init(args=list(argv) if argv is not None else sys.argv,
                signal_handler_options=SignalHandlerOptions.NO)
-    stop = threading.Event()
+    stop = _Stop(program)
     for signum in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(signum, lambda _signum, _frame: stop.set())
+        signal.signal(signum, stop)
     try:
         try:
             node, wake = build()
@@ -462,9 +486,8 @@ def run(program: str, build: NodeFactory, argv: Sequence[str] | None = None) -> 
             return EXIT_CONFIG
         gc.freeze()  # start-up objects never need collecting: keeps GC passes short
         try:
-            spin(node, stop, wake)
+            spin(node, stop.event, wake)
         finally:
-            _bound_teardown(program)
             node.destroy_node()  # type: ignore[no-untyped-call]
     except (KeyboardInterrupt, ExternalShutdownException):
         pass

@@ -4,10 +4,20 @@
 process by channel name; `udp_multicast` connects processes on this host. A udp_multicast bus is
 told apart by its UDP *port*: Linux delivers a datagram to every socket bound to the port that
 joined any group, so two groups on one port hear each other, and a sender hears itself.
+
+python-can joins an IPv4 group on the interface of the default route and sends there, so every
+frame would also leave the host (TTL 1: onto the local network, where another host on the same
+group and port hears it) and, on a virtual machine, cost an exit to the hypervisor per frame.
+`open_network` moves an IPv4 udp_multicast bus onto the loopback interface: joined there only,
+sent there only (`pin_to_loopback`).
 """
 
 from __future__ import annotations
 
+import errno
+import logging
+import socket
+import struct
 from dataclasses import dataclass
 
 import can
@@ -24,6 +34,8 @@ BITRATES = (125_000, 250_000, 500_000, 1_000_000)
 DEFAULT_UDP_GROUP = UdpMulticastBus.DEFAULT_GROUP_IPv4
 DEFAULT_UDP_PORT = 43113
 """python-can's default udp_multicast port."""
+_log = logging.getLogger(__name__)
+LOOPBACK_IPV4 = "127.0.0.1"
 NOTIFIER_CYCLE_S = 0.05
 """Receive-thread poll period of our canopen networks (s): bounds how long disconnect takes."""
 
@@ -67,4 +79,34 @@ def open_network(bus: BusConfig) -> canopen.Network:
         network.connect(interface=bus.interface, channel=bus.channel, **options)
     except (can.CanError, OSError, ValueError) as exc:
         raise DriveError(f"cannot open CAN bus {bus}: {exc}") from exc
+    if bus.interface == "udp_multicast":
+        try:
+            pin_to_loopback(network.bus)
+        except (OSError, AttributeError) as exc:  # still a working bus, as python-can made it
+            _log.warning("CAN bus %s stays on python-can's default interface (%s): its frames "
+                         "also go onto the network", bus, exc)
     return network
+
+
+def pin_to_loopback(bus: can.BusABC | None) -> bool:
+    """Join an IPv4 udp_multicast bus's group on the loopback interface instead of the default
+    route's, and send through loopback; True if done, False for an IPv6 group (left as
+    python-can opened it). Uses python-can 4's `UdpMulticastBus._multicast` (its socket)."""
+    if not isinstance(bus, UdpMulticastBus):
+        raise AttributeError(f"{type(bus).__name__} is not a python-can UdpMulticastBus")
+    multicast = bus._multicast  # python-can has no public access to its socket
+    if multicast.ip_version != 4:
+        return False
+    sock: socket.socket = multicast._socket
+    group = socket.inet_aton(multicast.group)
+    loopback = socket.inet_aton(LOOPBACK_IPV4)
+    try:
+        sock.setsockopt(socket.IPPROTO_IP, socket.IP_ADD_MEMBERSHIP, group + loopback)
+    except OSError as exc:  # EADDRINUSE: python-can's join already resolved to loopback
+        if exc.errno != errno.EADDRINUSE:
+            raise
+    else:
+        any_interface = struct.pack("@I", socket.INADDR_ANY)
+        sock.setsockopt(socket.IPPROTO_IP, socket.IP_DROP_MEMBERSHIP, group + any_interface)
+    sock.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_IF, loopback)
+    return True

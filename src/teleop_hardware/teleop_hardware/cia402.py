@@ -3,7 +3,8 @@
 `DriveClient` owns the bus connection and a cycle thread. Life cycle (each step blocking,
 raising `DriveError` on a bus failure and `ConfigError` on a drive that does not fit):
 
-- `connect`: open the python-can bus, NMT PRE-OPERATIONAL, read and check identity 0x1018;
+- `connect`: open the python-can bus, NMT PRE-OPERATIONAL, read and check identity 0x1018
+  (asking again for up to `connect_timeout_s` while the drive does not answer);
 - `configure`: by SDO — check CST support 0x6502, mode 10 (0x6060, confirmed in 0x6061),
   max torque 0x6072 = force limit, check rated torque 0x6076 against the scaling, SYNC period
   0x1006, heartbeat producer 0x1017, PDO mapping RPDO1 = controlword + target torque,
@@ -104,9 +105,17 @@ class DriveConfig:
     """Conversion between drive units and SI."""
     eds_path: str = EDS_PATH
     """Object dictionary of the drive (its vendor's EDS for a real drive)."""
+    connect_timeout_s: float = 0.0
+    """How long `connect` keeps asking a drive that does not answer (SDO timeout) before it
+    gives up (s): a drive that boots after its master, e.g. when both are started together.
+    0: one attempt."""
 
     def __post_init__(self) -> None:
         _require(1 <= self.node_id <= 127, f"node_id {self.node_id} is not in 1..127")
+        _require(
+            math.isfinite(self.connect_timeout_s) and 0.0 <= self.connect_timeout_s <= 600.0,
+            f"connect timeout {self.connect_timeout_s!r} s is not in [0, 600] s",
+        )
         _require(
             math.isfinite(self.rate_hz) and 10.0 <= self.rate_hz <= 10_000.0,
             f"rate_hz {self.rate_hz!r} is not in [10, 10000] Hz",
@@ -302,8 +311,7 @@ class DriveClient:
         node.emcy.add_callback(self._on_emcy)
         self._network, self._node = network, node
         try:
-            node.nmt.state = "PRE-OPERATIONAL"
-            identity = self.identity()
+            identity = self._first_contact()
         except DriveError:
             self.disconnect()
             raise
@@ -317,14 +325,37 @@ class DriveClient:
             )
         return identity
 
+    def _first_contact(self) -> Identity:
+        """NMT PRE-OPERATIONAL and the identity, asked again while nobody answers (SDO timeout)
+        until `connect_timeout_s` has passed."""
+        node = self._require_node()
+        timeout = self._config.connect_timeout_s
+        deadline = time.monotonic() + timeout
+        while True:
+            node.nmt.state = "PRE-OPERATIONAL"  # lost if the drive is not up yet: sent again
+            try:
+                return self.identity()
+            except DriveError as exc:
+                silent = isinstance(exc.__cause__, SdoCommunicationError)
+                if not silent or timeout <= 0.0:
+                    raise
+                if time.monotonic() >= deadline:
+                    raise DriveError(f"{exc} (asked for {timeout:g} s)") from exc.__cause__
+
     def identity(self) -> Identity:
         """Identity object 0x1018 read by SDO."""
         node = self._require_node()
+        nid = self._config.node_id
         try:
             record = node.sdo[IDENTITY]
             values = [int(record[sub].raw) for sub in (1, 2, 3, 4)]
+        except SdoCommunicationError as exc:  # typically the SDO timeout: nobody answered
+            raise DriveError(
+                f"node {nid}: no identity: SDO read of 0x1018 on {self._bus} failed ({exc}); "
+                f"is a drive with node id {nid} on this bus, powered, at this bitrate?"
+            ) from exc
         except _BUS_ERRORS as exc:
-            raise DriveError(f"node {self._config.node_id}: no identity: {exc}") from exc
+            raise DriveError(f"node {nid}: no identity: {exc}") from exc
         return Identity(*values)
 
     def configure(self) -> None:

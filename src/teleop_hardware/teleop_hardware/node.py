@@ -56,6 +56,10 @@ from teleop_hardware.scaling import LM2070_RATED_FORCE_N, DriveScaling
 
 NODE_NAME = "teleop_hardware_node"
 AT_CONFIGURE = "read at configure"
+EXIT_AUTOSTART_FAILED = 3
+"""Exit status of the console script when `autostart`'s configure or activate fails (no drive
+answering, wrong identity, the drive refusing its configuration or OPERATION ENABLED). Bad
+parameter values exit with `teleop_core.node_runtime.EXIT_CONFIG` (2)."""
 _SOFT_MARGIN_M = 0.005
 
 PARAMETERS: list[Param] = [
@@ -80,6 +84,9 @@ PARAMETERS: list[Param] = [
     Param("product_code", EMULATED_IDENTITY.product_code, "expected product code (0x1018:2)",
           0, 2**32 - 1),
     Param("eds_path", "", "EDS of the drive ('' = the bundled CiA 402 CST EDS)"),
+    Param("connect_timeout_s", 5.0, "configure asks a drive that does not answer again for "
+          "this long (s): a drive that boots after this node (0 = one SDO timeout)", 0.0,
+          600.0),
     Param("rate_hz", 1000.0, "cycle (SYNC) rate = device/state rate (Hz)", 10.0, 10_000.0),
     Param("scaling.encoder_resolution_m", LM2070.encoder_resolution_m,
           "metres per position count of 0x6064 (m)", 1e-9, 1e-2),
@@ -139,6 +146,8 @@ class HardwareDeviceNode(LifecycleNode):
         self._last_command_stamp = -math.inf
         self.dropped_nonfinite = 0
         self.dropped_out_of_order = 0
+        self.last_error: str | None = None
+        """Why the last configure or activate failed (None once one succeeds)."""
         self._log = self.get_logger()
         self.create_service(Trigger, "~/estop", self._on_estop)
         Diagnostics(self, self.get_fully_qualified_name(), self.counters)
@@ -165,6 +174,7 @@ class HardwareDeviceNode(LifecycleNode):
             heartbeat_timeout_s=p.get_float("heartbeat_timeout_s"),
             scaling=scaling,
             eds_path=p.get_str("eds_path") or EDS_PATH,
+            connect_timeout_s=p.get_float("connect_timeout_s"),
         )
         limits = SafetyLimits(
             force_limit_n=force_limit,
@@ -236,9 +246,10 @@ class HardwareDeviceNode(LifecycleNode):
             identity = client.connect()
             client.configure()
         except TeleopError as exc:
-            self._log.error(f"configure failed: {exc}")
+            self._fail(f"configure failed: {exc}")
             self._release()
             return TransitionCallbackReturn.FAILURE
+        self.last_error = None
         self._last_command_stamp = -math.inf
         self._state_pub = self.create_lifecycle_publisher(
             JointState, self._state_topic, CONTROL_QOS
@@ -257,14 +268,16 @@ class HardwareDeviceNode(LifecycleNode):
         """OPERATION ENABLED (a FAULT is reset on the way) and start the cyclic exchange."""
         client = self._client
         if client is None:
+            self._fail("activate failed: not configured")
             return TransitionCallbackReturn.FAILURE
         result = super().on_activate(state)
         try:
             client.enable()
         except TeleopError as exc:
-            self._log.error(f"activate failed: {exc}")
+            self._fail(f"activate failed: {exc}")
             super().on_deactivate(state)
             return TransitionCallbackReturn.FAILURE
+        self.last_error = None
         self._log.info("drive enabled (OPERATION ENABLED, cyclic synchronous torque)")
         return result
 
@@ -311,6 +324,10 @@ class HardwareDeviceNode(LifecycleNode):
         """Leave the hardware in its safe state before the node goes away."""
         self.stop_hardware()
         super().destroy_node()
+
+    def _fail(self, reason: str) -> None:
+        self.last_error = reason
+        self._log.error(reason)
 
     def _release(self) -> None:
         client, self._client = self._client, None
@@ -365,17 +382,39 @@ class HardwareDeviceNode(LifecycleNode):
         return response
 
 
+class AutostartError(Exception):
+    """`autostart` could not bring the drive up. Deliberately not a `TeleopError`: `run` maps
+    those to the bad-parameter status, and this one has its own (`EXIT_AUTOSTART_FAILED`)."""
+
+
+def autostart(node: HardwareDeviceNode) -> None:
+    """Configure, then activate; AutostartError (naming the failure) if either fails."""
+    for name, trigger in (("configure", node.trigger_configure),
+                          ("activate", node.trigger_activate)):
+        if trigger() != TransitionCallbackReturn.SUCCESS:
+            raise AutostartError(node.last_error or f"{name} failed (see the log above)")
+
+
 def _build() -> tuple[Node, Wake | None]:
     node = HardwareDeviceNode()
     if node.params.get_bool("autostart"):
-        node.trigger_configure()
-        node.trigger_activate()
+        try:
+            autostart(node)
+        except AutostartError:
+            node.destroy_node()  # drive left safe, bus closed
+            raise
     return node, None
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Console script `teleop_hardware_node`."""
-    return run(NODE_NAME, _build, argv)
+    """Console script `teleop_hardware_node`: exit status 0, 2 on bad parameters, 3 when
+    `autostart` fails (one error line, no traceback)."""
+    try:
+        return run(NODE_NAME, _build, argv)
+    except AutostartError as exc:
+        print(f"{NODE_NAME}: error: autostart: {exc}; exiting with status "
+              f"{EXIT_AUTOSTART_FAILED}", file=sys.stderr, flush=True)
+        return EXIT_AUTOSTART_FAILED
 
 
 if __name__ == "__main__":

@@ -3,9 +3,11 @@
 Publishes `device/state` (position m, velocity m/s, effort = applied force N) every device
 period and the ground truth (`/master/sim/operator_force` or `/slave/sim/environment_force`,
 WrenchStamped force.x in DESIGN's sign); subscribes `device/command` (effort = force command,
-N). The plant integrates at `sim_rate_hz` inside; the command is held between periods (zero-
-order hold) and replaced by zero force when none came for `command_timeout` (the device's
-safe state). Non-finite or out-of-order commands are dropped and counted.
+N). The plant integrates at `sim_rate_hz` inside; the command is held between periods
+(zero-order hold) and replaced by zero force when none came for `command_timeout` (the device's
+safe state). A command is applied over the device period it arrived in, or `setpoint_latency`
+periods later (1 behaves like a CiA 402 drive, which applies a setpoint at the next SYNC).
+Non-finite or out-of-order commands are dropped and counted.
 
 Time (docs/nodes.md): in real time the node paces itself on the monotonic clock and stamps
 samples with the ROS time of its start plus k periods; with `publish_clock` it publishes
@@ -22,6 +24,7 @@ from __future__ import annotations
 import math
 import sys
 import time
+from collections import deque
 from collections.abc import Mapping, Sequence
 
 import numpy as np
@@ -80,6 +83,10 @@ PARAMETERS: list[Param] = [
           reason="the plant is built at start-up"),
     Param("command_timeout", 0.05, "zero force when no command came for this long (s)",
           0.001, 10.0),
+    Param("setpoint_latency", 0, "device periods a command waits before it is applied: 0 over "
+          "the period it arrived in, 1 from the next (a CiA 402 drive in CST applies a "
+          "setpoint at the SYNC after it arrives)", 0, 100, read_only=True,
+          reason="the setpoint queue is built at start-up"),
     Param("publish_clock", False, "publish /clock and run on simulated time", read_only=True,
           reason="the time base cannot change while running"),
     Param("time_scale", 1.0, "simulated seconds per real second with publish_clock", 0.01,
@@ -204,6 +211,8 @@ class SimNode(Node):
         self.overruns = 0
         self.samples = 0
         self._timeout = p.get_float("command_timeout")
+        self._setpoints = deque([0.0] * p.get_int("setpoint_latency"))
+        """Forces latched at the last `setpoint_latency` ticks, oldest first."""
         self._epoch = p.get_float("epoch")
         self._wall_period = self.dt / p.get_float("time_scale")
         self._next_wall = math.nan
@@ -259,7 +268,12 @@ class SimNode(Node):
         assert self.base is not None
         fresh = self.stamp - self.command_arrival <= self._timeout
         self._safe_log.update(not fresh, f": no command for {self._timeout:g} s, zero force")
-        reading = self.device.advance(self.command if fresh else 0.0, periods * self.dt)
+        force = self.command if fresh else 0.0
+        setpoints = self._setpoints
+        if setpoints:
+            setpoints.append(force)
+            force = setpoints.popleft()
+        reading = self.device.advance(force, periods * self.dt)
         self.k += periods
         self.overruns += periods - 1
         self.samples += 1
