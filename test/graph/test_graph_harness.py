@@ -154,3 +154,23 @@ def test_cli_stops_everything_on_sigint(tmp_path: Path) -> None:
     assert "status:" in out
     assert "did not stop" not in err
     assert _alive_on_domain(CLI_DOMAIN_ID) == []
+
+
+def test_overrides_file_is_written_once_not_at_every_spawn(tmp_path: Path) -> None:
+    """Processes spawned earlier may still be reading the overrides file: building the next
+    command line must not rewrite it (a reader once saw it empty) unless the overrides changed,
+    and then it is replaced whole (a new file, not truncated in place)."""
+    config = load_config("default")
+    graph = Graph(config, domain_id=DOMAIN_ID, run_dir=tmp_path,
+                  overrides={"/channel": {"forward.delay": 0.02}})
+    spec = config.processes[0]
+    graph.argv(spec)
+    path = tmp_path / "overrides.params.yaml"
+    first = path.stat()
+    graph.argv(spec)
+    assert path.stat().st_ino == first.st_ino
+    assert path.stat().st_mtime_ns == first.st_mtime_ns
+    graph.overrides["/channel"]["forward.delay"] = 0.03
+    graph.argv(spec)
+    assert path.stat().st_ino != first.st_ino
+    assert "0.03" in path.read_text(encoding="utf-8")

@@ -526,11 +526,18 @@ class Graph:
     # -- processes ------------------------------------------------------------------------
 
     def _overrides_file(self) -> Path | None:
+        """The overrides as a params file, replaced atomically and only when they changed:
+        processes spawned earlier may be reading it (seen: a node reading it empty while it
+        was rewritten for the next spawn, and running on its defaults)."""
         if not self.overrides:
             return None
         path = self.run_dir / "overrides.params.yaml"
         doc = {node: {"ros__parameters": values} for node, values in self.overrides.items()}
-        path.write_text(yaml.safe_dump(doc, sort_keys=False), encoding="utf-8")
+        text = yaml.safe_dump(doc, sort_keys=False)
+        if not (path.exists() and path.read_text(encoding="utf-8") == text):
+            partial = path.with_name(path.name + ".partial")
+            partial.write_text(text, encoding="utf-8")
+            os.replace(partial, path)
         return path
 
     def argv(self, spec: ProcessSpec, extra: Mapping[str, Any] | None = None) -> list[str]:
