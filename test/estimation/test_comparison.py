@@ -78,10 +78,7 @@ def test_exact_data_every_estimator_recovers_the_law(tmp_path: Path) -> None:
     result = compare(tmp_path, config, models=("spring_damper",), jobs=1)
     for score in result.scores:
         assert score.parameters["stiffness"] == pytest.approx(K, rel=1e-3)
-        # b within 2 %: when the refined latch moves q_e the estimation restarts from the
-        # earlier θ̂ with P0, and that prior term is not yet fully forgotten (1.0 % here with
-        # directional forgetting and the standstill gate, 0.05 % without either)
-        assert score.parameters["damping"] == pytest.approx(B, rel=2e-2)
+        assert score.parameters["damping"] == pytest.approx(B, rel=1e-2)
         assert score.parameters["contact_position"] == pytest.approx(Q_E, abs=1e-6)
     assert all(math.isnan(p.k_error) for p in result.pairs)  # no manifest: no truth
 

@@ -14,6 +14,7 @@ from teleop_core.estimation import (
     make_contact_model,
     make_environment_estimator,
 )
+from teleop_core.estimation.estimator import STANDSTILL_SPEED_M_S
 from teleop_core.samples import EnvironmentEstimate, JointSample
 
 K, B, Q_E = 3000.0, 15.0, 0.012  # N/m, N·s/m, m
@@ -266,9 +267,9 @@ def test_rows_at_standstill_are_not_fed(seed: int) -> None:
     """The hold's rows (|q̇| < 3 mm/s) carry the stiction, not the material: with the gate the
     estimate after the hold is the one before it; without it the hold pulls it away."""
     kwargs = {"contact_threshold_n": 0.2, "contact_latch": "crossing"}
-    gated = make_environment_estimator("spring_damper_affine", **kwargs)
-    ungated = make_environment_estimator("spring_damper_affine", standstill_speed_m_s=0.0,
-                                         **kwargs)
+    gated = make_environment_estimator("spring_damper_affine",
+                                       standstill_speed_m_s=STANDSTILL_SPEED_M_S, **kwargs)
+    ungated = make_environment_estimator("spring_damper_affine", **kwargs)
     _hold_with_stiction(gated, seed)
     _hold_with_stiction(ungated, seed)
     assert gated.in_contact

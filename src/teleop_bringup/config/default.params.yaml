@@ -38,6 +38,7 @@
     model: spring_damper_affine
     estimator: rls
     forgetting: 0.999
+    standstill_speed: 0.003
     contact_threshold: 0.5
     force_lag: 500.0
     publish_period: 0.01

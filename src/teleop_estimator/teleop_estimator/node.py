@@ -18,7 +18,7 @@ from sensor_msgs.msg import JointState
 from teleop_core.contract import CONTROL_QOS, ENVIRONMENT_QOS, to_environment_msg
 from teleop_core.estimation.contact_models import CONTACT_MODELS
 from teleop_core.estimation.detection import DEFAULT_THRESHOLD_N
-from teleop_core.estimation.estimator import STANDSTILL_SPEED_M_S, make_environment_estimator
+from teleop_core.estimation.estimator import make_environment_estimator
 from teleop_core.estimation.rls import ESTIMATORS
 from teleop_core.node_runtime import (
     Diagnostics,
@@ -54,9 +54,8 @@ PARAMETERS: list[Param] = [
     Param("contact_latch", "refined", "contact position q_e: the threshold crossing (thesis) "
           "or refined by the model fit", choices=("crossing", "refined"), read_only=True,
           reason=RESTART),
-    Param("standstill_speed", STANDSTILL_SPEED_M_S, "rows slower than this are not fed: at rest "
-          "the RFOB force carries the stiction (m/s; 0 = all)", 0.0, 1.0, read_only=True,
-          reason=RESTART),
+    Param("standstill_speed", 0.0, "rows slower than this are not fed: at rest the RFOB force "
+          "carries the stiction (m/s; 0 = all)", 0.0, 1.0, read_only=True, reason=RESTART),
     Param("force_lag", 500.0, "RFOB bandwidth g_r for filter matching (rad/s; 0 = off)", 0.0,
           1e5, read_only=True, reason=RESTART),
     Param("publish_period", 0.01, "period of /slave/environment in sample time (s)", 1e-4,

@@ -118,8 +118,8 @@ SETTINGS = SettingTable(
                 0, 100000),
         Setting("estimator.contact_threshold", DEFAULT_THRESHOLD_N,
                 "contact detection threshold (N)", 1e-6, 100.0),
-        Setting("estimator.standstill_speed", STANDSTILL_SPEED_M_S, "rows slower than this are "
-                "not fed: at rest the RFOB force carries the stiction (m/s; 0 = all)", 0.0, 1.0),
+        Setting("estimator.standstill_speed", 0.0, "rows slower than this are not fed: at rest "
+                "the RFOB force carries the stiction (m/s; 0 = all)", 0.0, 1.0),
         Setting("estimator.force_lag", True, "match the RFOB lag in the regressors"),
         Setting("estimator.contact_latch", "refined", "contact position: refined by a joint "
                 "affine fit, or the thesis' threshold crossing", choices=("refined", "crossing")),
@@ -156,13 +156,16 @@ class Scenario:
 _LOCAL_FEEDBACK: dict[str, Value] = {
     "duration": 12.0, "delay": 0.3, "mode": "bilateral", "predictor": True,
     "force_feedback": "local", "estimator.model": "spring_damper_affine",
-    "contact_start": 0.0, "contact_position": 0.01,
+    "estimator.standstill_speed": STANDSTILL_SPEED_M_S, "contact_start": 0.0,
+    "contact_position": 0.01,
     "motion_start": 1.0, "bilateral.force_damping": 10.0, "bilateral.force_gain": 8.0,
 }
 """Common settings of the 6.2.5 experiments: 300 ms each way, estimator at the slave. The
 contact model is the affine spring-damper F = k q + b q̇ + c, whose surface q_e = −c/k is fitted
 with k and b (docs/teleoperation.md: on the hardening sponges the latched model (5.8) misplaced
-the surface by up to 2 mm; `--set estimator.model=spring_damper` restores the thesis' model)."""
+the surface by up to 2 mm; `--set estimator.model=spring_damper` restores the thesis' model),
+and rows at standstill are not fed (the sponges' 1-2 N contacts against the RFOB's ±0.35 N of
+stiction at rest)."""
 
 SCENARIOS: dict[str, Scenario] = {
     s.name: s

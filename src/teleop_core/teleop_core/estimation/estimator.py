@@ -17,9 +17,12 @@ that difference decays as e^{−g_r t}, are filtered but not fed to the estimato
 Standstill (`standstill_speed_m_s`). The RFOB removes the nominal friction F_c tanh(q̇/v_s) + B q̇
 (4.7, v_s = 1 mm/s); at rest the device sticks and the actual friction is anywhere in ±F_c, which
 f̂ then carries (up to 0.35 N at rest on the LM2070, ±0.1 N in motion). Rows with
-|q̇| < `standstill_speed_m_s` (default 3 v_s, where the compensation reaches 99.5 % of F_c) are
-therefore filtered but not fed: a static hold in contact teaches the estimator the stiction,
-not the environment, and would also wind up the forgetting estimator.
+|q̇| < `standstill_speed_m_s` are filtered but not fed: a static hold in contact then teaches
+the estimator neither the stiction nor a wound-up direction. `STANDSTILL_SPEED_M_S` = 3 v_s,
+where the compensation reaches 99.5 % of F_c, is the value for light contacts (the sponges of
+6.2.5, 1–2 N, where ±0.35 N is large); on stiff contacts, which are mostly static and carry
+forces for which the stiction is small, the gate discards most of the information, so the
+default is 0 (every row in contact is fed).
 
 Restart at a new contact (`reset_on_contact`): the estimator restarts with P = P0 (and empty
 windows) but from the last θ̂, so the rendered environment does not drop to zero while the new
@@ -72,7 +75,7 @@ CONTACT_LATCHES = ("crossing", "refined")
 """Where q_e is placed: the thesis' threshold crossing, or the model-refined touch position."""
 
 STANDSTILL_SPEED_M_S = 3.0 * FrictionModel.smoothing_velocity_m_s
-"""Below this speed (m/s) rows are not fed: the RFOB force carries the stiction (module doc)."""
+"""Standstill gate for light contacts (m/s): slower rows carry the RFOB's stiction (module doc)."""
 SURFACE_FIT_FORGETTING = 0.999
 """λ of the refined latch's affine surface fit."""
 _UNMATCHED_LAG_S = 5e-3
@@ -103,7 +106,7 @@ class EnvironmentEstimator:
         settling_time_constants: float = 3.0,
         contact_latch: str = "crossing",
         refine_after_s: float = 0.02,
-        standstill_speed_m_s: float = STANDSTILL_SPEED_M_S,
+        standstill_speed_m_s: float = 0.0,
     ) -> None:
         if estimator.n_params != len(model.parameter_names):
             raise ConfigError(
@@ -375,7 +378,7 @@ def make_environment_estimator(
     refine_after_s: float = 0.02,
     model_options: Mapping[str, float] | None = None,
     directional_forgetting: bool = True,
-    standstill_speed_m_s: float = STANDSTILL_SPEED_M_S,
+    standstill_speed_m_s: float = 0.0,
 ) -> EnvironmentEstimator:
     """Build a complete estimator from names and options; bad values raise ConfigError.
 
