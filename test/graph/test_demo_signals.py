@@ -3,22 +3,26 @@
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
 from teleop_bringup.commands.demo import (
     JOINT_TOPICS,
+    REMOTE_ENVIRONMENT_TOPIC,
     WRENCH_TOPICS,
     live_recording,
     recorded_fraction,
     recording_gaps,
     scenario_values,
+    surface_arrival,
 )
 from teleop_bringup.experiment.metrics import compute_metrics
 from teleop_bringup.experiment.runner import Recording, run
 from teleop_bringup.experiment.scenarios import build_teleoperation
 from teleop_bringup.graph import load_config
-from teleop_core.samples import JointSample
+from teleop_core.bag import BagWriter
+from teleop_core.samples import EnvironmentEstimate, JointSample
 
 EPOCH = 1.7e9
 """Wall-clock-like stamps: the live graph stamps with ROS system time."""
@@ -108,3 +112,30 @@ def test_a_hole_in_the_recording_is_measured(
     joint, wrench = _topics(rec, keep)
     gaps = recording_gaps(joint, wrench, EPOCH, build_teleoperation(SCENARIO, values))
     assert all(0.2 - 1e-6 <= g <= 0.2 + rec["t"][1] + 1e-6 for g in gaps.values())
+
+
+def test_surface_arrival_is_the_log_time_of_the_first_renderable_estimate(tmp_path: Path) -> None:
+    """What the master received, by the recorder's clock: no surface, then a surface with no
+    stiffness yet (the estimator's prior), then the first one it can render."""
+    bag = tmp_path / "bag"
+    estimates = [
+        (0.5, EnvironmentEstimate(0.2, "spring_damper_affine",
+                                  {"stiffness": 0.0, "damping": 0.0, "offset": 0.0},
+                                  math.nan, False, {})),
+        (1.0, EnvironmentEstimate(0.7, "spring_damper_affine",
+                                  {"stiffness": -5.0, "damping": 0.0, "offset": 0.1},
+                                  0.012, True, {})),
+        (1.5, EnvironmentEstimate(1.2, "spring_damper_affine",
+                                  {"stiffness": 250.0, "damping": 2.0, "offset": -2.5},
+                                  0.01, True, {})),
+    ]
+    with BagWriter(bag) as writer:
+        for log_s, estimate in estimates:
+            writer.write_environment(REMOTE_ENVIRONMENT_TOPIC, estimate,
+                                     log_time_ns=round((EPOCH + log_s) * 1e9))
+    assert surface_arrival(bag) == pytest.approx(EPOCH + 1.5, abs=1e-6)
+    empty = tmp_path / "empty"
+    with BagWriter(empty) as writer:
+        writer.write_environment(REMOTE_ENVIRONMENT_TOPIC, estimates[0][1],
+                                 log_time_ns=round(EPOCH * 1e9))
+    assert surface_arrival(empty) == math.inf

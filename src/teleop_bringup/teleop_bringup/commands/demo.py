@@ -40,7 +40,8 @@ device sample the controller used); the master's RFOB force f_m is not recorded 
 figure uses it: NaN)."""
 WRENCH_TOPICS = ("/master/sim/operator_force", "/slave/sim/environment_force")
 ENVIRONMENT_TOPIC = "/slave/environment"
-RECORD_TOPICS = (*JOINT_TOPICS, *WRENCH_TOPICS, ENVIRONMENT_TOPIC, "/master/remote/environment",
+REMOTE_ENVIRONMENT_TOPIC = "/master/remote/environment"
+RECORD_TOPICS = (*JOINT_TOPICS, *WRENCH_TOPICS, ENVIRONMENT_TOPIC, REMOTE_ENVIRONMENT_TOPIC,
                  "/channel/statistics", "/diagnostics")
 SCENARIO_KEYS = {
     "/master/sim": ("amplitude", "frequency", "motion_start", "reference", "seed"),
@@ -128,12 +129,14 @@ def live_recording(
     epoch: float,
     setup: Setup,
     wall_seconds: float,
+    surface_known_at: float = math.inf,
 ) -> Recording:
     """The signals of `experiment.runner.SIGNALS` rebuilt from the live topics.
 
     Every topic is resampled onto the offline grid t = k·dt of scenario time (stamp − epoch),
     so the offline metrics and figures apply unchanged: master and slave stamps come from two
-    device clocks whose periods need not line up.
+    device clocks whose periods need not line up. `surface_known_at` (ROS time, s; inf when
+    unknown) is when the master received its first renderable estimate (`surface_arrival`).
     """
     import numpy as np
 
@@ -172,7 +175,24 @@ def live_recording(
         "slave_safe": np.isnan(echo).astype(float),
     }
     assert set(signals) == set(SIGNALS)
-    return Recording(setup, signals, [], wall_seconds)
+    return Recording(setup, signals, [], wall_seconds, surface_known_at - epoch)
+
+
+def surface_arrival(bag: Path) -> float:
+    """Log time (ROS time, s) of the first estimate on the master's side of the channel that
+    gives it a surface to render; inf when there is none. The recorder runs on the master's
+    host, so its receive time is the master's to within the transport latency."""
+    from teleop_core.bag import iter_messages
+    from teleop_core.samples import EnvironmentEstimate
+
+    from teleop_bringup.experiment.runner import renders_surface
+
+    for _, log_time, msg in iter_messages(bag, REMOTE_ENVIRONMENT_TOPIC):
+        estimate = EnvironmentEstimate.from_named(
+            0.0, list(msg.name), [float(v) for v in msg.position])  # type: ignore[attr-defined]
+        if renders_surface(estimate):
+            return log_time * 1e-9
+    return math.inf
 
 
 def _from_bag(bag: Path) -> tuple[dict[str, list[JointSample]],
@@ -236,12 +256,14 @@ def run(args: argparse.Namespace) -> int:
         print(f"teleop demo: node failed: {exc}", file=sys.stderr)
         print(f"teleop demo: logs in {graph.run_dir}", file=sys.stderr)
         return EXIT_NODE_FAILED
+    known_at = math.inf
     if bag is not None:
         joint, wrench = _from_bag(bag)
+        known_at = surface_arrival(bag)
     else:
         assert obs is not None
         joint, wrench = obs.joint, obs.wrench
-    rec = live_recording(joint, wrench, epoch, setup, wall)
+    rec = live_recording(joint, wrench, epoch, setup, wall, known_at)
     metrics = compute_metrics(rec)
     metrics["scenario"] = f"{SCENARIO} live ({config.name} graph)"
     coverage = recorded_fraction(joint, wrench, epoch, setup)

@@ -16,7 +16,8 @@ any contact the master enters before the first estimate has crossed the backward
 repeats the transparency measure over the contacts the master entered after it had information
 on the environment (`Recording.surface_known_at_s`: the first estimate with a surface and a
 positive stiffness, or with delayed reflection the first slave force above the contact
-threshold; NaN when no contact qualifies or that time was not recorded, as in the live demo).
+threshold; in the live demo the log time of the first such estimate on the master's side of the
+channel in the bag; NaN when no contact qualifies or that time is unknown, as with `--no-bag`).
 
 Energy: E(t) = ∫ F_hand q̇_m dt, the work the operator has done on the teleoperator (true hand
 force); a passive loop keeps it ≥ 0 (it cannot return more than it received), so

@@ -93,7 +93,7 @@ class Recording:
         return self.signals[name]
 
 
-def _renders(estimate: EnvironmentEstimate) -> bool:
+def renders_surface(estimate: EnvironmentEstimate) -> bool:
     """The estimate gives the master a surface with a positive stiffness to render."""
     return math.isfinite(estimate.contact_position) and estimate.parameters.get(
         "stiffness", 0.0) > 0.0
@@ -133,7 +133,7 @@ def run(setup: Setup, progress: Progress | None = None) -> Recording:
         if env_line is not None:
             for estimate in env_line.pop_due(t):
                 master.on_environment(estimate, t)
-                if known_at == math.inf and _renders(estimate):
+                if known_at == math.inf and renders_surface(estimate):
                     known_at = t
 
         m_out = master_step(m_sample)
