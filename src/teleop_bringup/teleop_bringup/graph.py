@@ -37,6 +37,7 @@ import signal
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -471,6 +472,19 @@ class GraphResult:
     escalated: dict[str, str] = field(default_factory=dict)
 
 
+def stop_on_signals() -> threading.Event:
+    """An event set by SIGINT or SIGTERM, which then no longer raise or kill (pass it to
+    `Graph(stop=…)`, which ends its spin with KeyboardInterrupt once it is set)."""
+    stop = threading.Event()
+
+    def handler(signum: int, frame: object) -> None:
+        stop.set()
+
+    signal.signal(signal.SIGINT, handler)
+    signal.signal(signal.SIGTERM, handler)
+    return stop
+
+
 class Graph:
     """The live graph of a config: ``with Graph(load_config("default")) as g: g.run(10)``."""
 
@@ -484,8 +498,11 @@ class Graph:
         record: Path | None = None,
         record_topics: Sequence[str] | None = None,
         realtime: bool | None = None,
+        stop: threading.Event | None = None,
     ) -> None:
         self.config = config
+        self.stop_requested = stop
+        """Set (e.g. by `stop_on_signals`) to end the current spin with KeyboardInterrupt."""
         self.domain_id = default_domain_id() if domain_id is None else domain_id
         if not 0 <= self.domain_id <= 232:
             raise ConfigError(f"ROS domain id {self.domain_id} must be in [0, 232]")
@@ -683,8 +700,14 @@ class Graph:
         """Process probe callbacks for at most `timeout` s (wall), then check the processes."""
         assert self._executor is not None
         end = time.monotonic() + max(0.0, timeout)
+        stop = self.stop_requested
         while True:
             self._executor.spin_once(timeout_sec=max(0.0, min(POLL_S, end - time.monotonic())))
+            if stop is not None and stop.is_set():
+                # Raised here, between spins: a KeyboardInterrupt raised by Python's handler
+                # inside a probe callback reaches the EventsExecutor, which turns it into
+                # "RuntimeError: Unable to convert call argument '0' to Python object".
+                raise KeyboardInterrupt
             if time.monotonic() >= end:
                 break
         self.check()

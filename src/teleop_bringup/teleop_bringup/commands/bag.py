@@ -9,8 +9,6 @@ SIGINT and SIGTERM (the bag is finished, the summary printed, exit status 0);
 from __future__ import annotations
 
 import argparse
-import signal
-import threading
 from pathlib import Path
 
 
@@ -69,26 +67,15 @@ def _domain(parser: argparse.ArgumentParser) -> None:
                         help="ROS domain (default: $ROS_DOMAIN_ID)")
 
 
-def _stop_on_signals() -> threading.Event:
-    """An event set by SIGINT or SIGTERM, which then no longer raise or kill."""
-    stop = threading.Event()
-
-    def handler(signum: int, frame: object) -> None:
-        stop.set()
-
-    signal.signal(signal.SIGINT, handler)
-    signal.signal(signal.SIGTERM, handler)
-    return stop
-
-
 def _record(args: argparse.Namespace) -> int:
     from teleop_bringup.bag_tools import record
+    from teleop_bringup.graph import stop_on_signals
 
     summary = record(
         args.out,
         None if args.all else args.topics,
         duration=args.duration,
-        stop=_stop_on_signals(),
+        stop=stop_on_signals(),
         domain_id=args.domain_id,
         use_sim_time=args.use_sim_time,
         overwrite=args.overwrite,
@@ -99,6 +86,7 @@ def _record(args: argparse.Namespace) -> int:
 
 def _play(args: argparse.Namespace) -> int:
     from teleop_bringup.bag_tools import DEFAULT_CLOCK_HZ, parse_remaps, play
+    from teleop_bringup.graph import stop_on_signals
 
     clock_hz: float | None
     if args.clock is False:
@@ -117,7 +105,7 @@ def _play(args: argparse.Namespace) -> int:
         start_paused=args.start_paused,
         domain_id=args.domain_id,
         node_name=args.node_name,
-        stop=_stop_on_signals(),
+        stop=stop_on_signals(),
     )
     print(summary.format(), flush=True)
     return 0

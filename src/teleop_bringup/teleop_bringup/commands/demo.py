@@ -14,7 +14,6 @@ import argparse
 import json
 import math
 import shutil
-import signal
 import sys
 from collections.abc import Iterable, Mapping, Sequence
 from itertools import pairwise
@@ -204,10 +203,6 @@ def _from_bag(bag: Path) -> tuple[dict[str, list[JointSample]],
     return joint, wrench
 
 
-def _terminate(signum: int, frame: object) -> None:
-    raise KeyboardInterrupt
-
-
 def run(args: argparse.Namespace) -> int:
     """Run the live graph, then measure it; status 1 when a node failed."""
     import time
@@ -218,7 +213,14 @@ def run(args: argparse.Namespace) -> int:
     from teleop_bringup.experiment.metrics import compute_metrics
     from teleop_bringup.experiment.runner import run as run_offline
     from teleop_bringup.experiment.scenarios import build_teleoperation
-    from teleop_bringup.graph import Graph, NodeFailedError, load_config, observe, watch
+    from teleop_bringup.graph import (
+        Graph,
+        NodeFailedError,
+        load_config,
+        observe,
+        stop_on_signals,
+        watch,
+    )
 
     if not (math.isfinite(args.duration) and 1.0 <= args.duration <= 600.0):
         raise ConfigError(f"--duration {args.duration:g}: must be in [1, 600] s")
@@ -232,10 +234,8 @@ def run(args: argparse.Namespace) -> int:
             raise ConfigError(f"{bag} exists and is not a bag: remove it or choose another --out")
         shutil.rmtree(bag)  # the previous demo's recording: a rerun replaces it
     args.out.mkdir(parents=True, exist_ok=True)
-    signal.signal(signal.SIGTERM, _terminate)
     graph = Graph(config, domain_id=args.domain_id, run_dir=args.out / "logs", record=bag,
-                  record_topics=RECORD_TOPICS,
-                  realtime=args.realtime)
+                  record_topics=RECORD_TOPICS, realtime=args.realtime, stop=stop_on_signals())
     print(f"teleop demo: starting the {config.name} graph ({config.description})", flush=True)
     for note in graph.notes:
         print(f"teleop demo: note: {note}", file=sys.stderr)

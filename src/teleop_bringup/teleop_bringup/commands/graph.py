@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import signal
 import sys
 from pathlib import Path
 from typing import Any
@@ -55,10 +54,6 @@ def parse_assignments(items: list[str]) -> dict[str, dict[str, Any]]:
     return out
 
 
-def _terminate(signum: int, frame: object) -> None:
-    raise KeyboardInterrupt
-
-
 def print_status(statuses: dict[str, dict[str, str]]) -> None:
     """The latest diagnostics of every node and channel direction, one block each."""
     for name in sorted(statuses):
@@ -77,7 +72,14 @@ def _short(value: str) -> str:
 
 def run(args: argparse.Namespace) -> int:
     """Start the graph, run it, stop it; status 1 when a node failed."""
-    from teleop_bringup.graph import Graph, NodeFailedError, list_configs, load_config, watch
+    from teleop_bringup.graph import (
+        Graph,
+        NodeFailedError,
+        list_configs,
+        load_config,
+        stop_on_signals,
+        watch,
+    )
 
     if args.list:
         for name in list_configs():
@@ -85,9 +87,8 @@ def run(args: argparse.Namespace) -> int:
         return 0
     config = load_config(args.config)
     overrides = parse_assignments(args.assignments)
-    signal.signal(signal.SIGTERM, _terminate)
     graph = Graph(config, domain_id=args.domain_id, overrides=overrides, run_dir=args.logs,
-                  record=args.record)
+                  record=args.record, stop=stop_on_signals())
     for note in graph.notes:
         print(f"teleop graph: note: {note}", file=sys.stderr)
     try:
