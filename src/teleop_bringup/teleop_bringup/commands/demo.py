@@ -181,16 +181,13 @@ def surface_arrival(bag: Path) -> float:
     """Log time (ROS time, s) of the first estimate on the master's side of the channel that
     gives it a surface to render; inf when there is none. The recorder runs on the master's
     host, so its receive time is the master's to within the transport latency."""
-    from teleop_core.bag import iter_messages
-    from teleop_core.samples import EnvironmentEstimate
+    from teleop_core.bag import iter_logged_environment
 
     from teleop_bringup.experiment.runner import renders_surface
 
-    for _, log_time, msg in iter_messages(bag, REMOTE_ENVIRONMENT_TOPIC):
-        estimate = EnvironmentEstimate.from_named(
-            0.0, list(msg.name), [float(v) for v in msg.position])  # type: ignore[attr-defined]
+    for log_time, estimate in iter_logged_environment(bag, REMOTE_ENVIRONMENT_TOPIC):
         if renders_surface(estimate):
-            return log_time * 1e-9
+            return log_time
     return math.inf
 
 

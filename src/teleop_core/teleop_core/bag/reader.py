@@ -453,10 +453,11 @@ def _first(values: NDArray[np.float64]) -> float:
     return float(values[0]) if len(values) else math.nan
 
 
-def _typed(path: Path, topic: str, msgtype: str) -> Iterator[tuple[int, object]]:
+def _typed(path: Path, topic: str, msgtype: str) -> Iterator[tuple[int, int, object]]:
+    """(index, log time ns, message) of one topic of type `msgtype`."""
     decode = _Decoder(path)
-    for i, (conn, _, data) in enumerate(_records(path, topic, msgtype)):
-        yield i, decode(conn, data, i)
+    for i, (conn, log_time, data) in enumerate(_records(path, topic, msgtype)):
+        yield i, log_time, decode(conn, data, i)
 
 
 def iter_joint_samples(path: Path | str, topic: str) -> Iterator[JointSample]:
@@ -465,7 +466,7 @@ def iter_joint_samples(path: Path | str, topic: str) -> Iterator[JointSample]:
 
     Empty arrays give NaN fields; NaN values are delivered as they are.
     """
-    for _, raw in _typed(Path(path), topic, JOINT_STATE):
+    for _, _, raw in _typed(Path(path), topic, JOINT_STATE):
         msg = cast(_JointStateMsg, raw)
         echo = math.nan
         if ECHO_NAME in msg.name:
@@ -483,11 +484,19 @@ def iter_joint_samples(path: Path | str, topic: str) -> Iterator[JointSample]:
 
 def iter_environment(path: Path | str, topic: str) -> Iterator[EnvironmentEstimate]:
     """EnvironmentEstimates of a named-vector JointState topic (layout of `samples`)."""
+    for _, estimate in iter_logged_environment(path, topic):
+        yield estimate
+
+
+def iter_logged_environment(
+    path: Path | str, topic: str
+) -> Iterator[tuple[float, EnvironmentEstimate]]:
+    """(log time s, estimate) of a named-vector JointState topic: when the recorder got it."""
     path = Path(path)
-    for i, raw in _typed(path, topic, JOINT_STATE):
+    for i, log_time, raw in _typed(path, topic, JOINT_STATE):
         msg = cast(_JointStateMsg, raw)
         try:
-            yield EnvironmentEstimate.from_named(
+            yield log_time * 1e-9, EnvironmentEstimate.from_named(
                 _seconds(msg.header.stamp), list(msg.name), [float(v) for v in msg.position]
             )
         except ValueError as exc:
@@ -499,7 +508,7 @@ def iter_environment(path: Path | str, topic: str) -> Iterator[EnvironmentEstima
 
 def iter_wrench(path: Path | str, topic: str) -> Iterator[tuple[float, float]]:
     """(stamp s, force.x N) of a geometry_msgs/WrenchStamped topic."""
-    for _, raw in _typed(Path(path), topic, WRENCH_STAMPED):
+    for _, _, raw in _typed(Path(path), topic, WRENCH_STAMPED):
         msg = cast(_WrenchStampedMsg, raw)
         yield _seconds(msg.header.stamp), float(msg.wrench.force.x)
 
