@@ -105,7 +105,7 @@ def test_default_graph_connects_runs_and_stops_cleanly(tmp_path: Path) -> None:
     info = bag_info(tmp_path / "bag")
     counts = {t.name: t.count for t in info.topics}
     assert set(counts) == set(recorded)
-    assert all(n > 100 for n in counts.values())  # recording from before the start
+    assert all(n > 100 for n in counts.values()), counts  # recording from before the start
     assert graph.result.escalated == {}
     for pid in pids:
         with pytest.raises(ProcessLookupError):
