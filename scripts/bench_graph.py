@@ -1,23 +1,24 @@
 #!/usr/bin/env python3
-"""Timing of the whole live graph (a benchmark, not a test): default config, 1 kHz, ~20 s.
+"""Timing of the whole live graph, layouts side by side (a benchmark, not a test).
 
-Starts the graph with the harness, lets it settle, resets the channel's statistics, then
-measures for `--seconds` and reports, from the nodes' own /diagnostics (counters are taken as
-differences over the window; timing percentiles over each node's last 4096 samples):
+Runs the default config at 1 kHz with every topic recorded (the composed recorder) in each
+layout — `composed` (three processes: master site, slave site, channel) and `per-node` (one
+process per node) — under normal scheduling and, where permitted, SCHED_FIFO, alternating
+the layouts `--rounds` times so that machine noise hits both alike. For each run, from the
+nodes' own /diagnostics (counters as differences over the measured window, timing
+percentiles over each node's last 4096 samples) and from the bag:
 
-- device rate: device samples per second of device time of each simulated site, and its
-  overruns (periods the simulator had to catch up because it woke late, so published none);
-- periods missed at the controller: gaps in the device stamps the controller saw (overruns
-  plus samples the transport dropped), as a fraction of all periods;
-- channel delivered: 1 − lost / sent per direction (the default config loses nothing);
-- period jitter p50/p99: |interval between device samples at the controller − 1 ms|;
-- added latency p50/p99: age of a remote sample on arrival at the controller minus the
-  emulated delay, i.e. what the graph adds (device → controller → channel → controller);
-- channel delay error p50/p99: delivered − requested delay at the channel;
-- CPU of every process (from /proc, % of one core) and the load average before and after
-  (other work on the machine shows there).
+- CPU of every process (% of one core, /proc), the harness itself included;
+- per node, the fraction of its input samples it consumed: controllers (device samples
+  published → control periods run), estimator (slave states → samples estimated), channel
+  (messages published into it → taken), the controllers' remote inputs (delivered by the
+  channel → received);
+- per 1 kHz stream, the fraction of its published messages that are in the bag (log time
+  between two diagnostics reports of its publisher) and the bag's receive − publish time;
+- period jitter, added latency (remote age − emulated delay), channel delay error: p50/p99.
 
-Usage: ``python scripts/bench_graph.py [--seconds 20] [--config default] [--json]``.
+Usage: ``python scripts/bench_graph.py [--seconds 20] [--rounds 1] [--layouts composed,per-node]
+[--scheduling normal,fifo] [--json]``. The table in docs/nodes.md comes from this script.
 """
 
 from __future__ import annotations
@@ -26,23 +27,34 @@ import argparse
 import json
 import math
 import os
+import resource
 import sys
+import tempfile
 import time
 from pathlib import Path
 from typing import Any
 
-import yaml
-from teleop_bringup.graph import Graph, load_config, watch
+from teleop_bringup.graph import Graph, load_config, realtime_permitted, watch
+from teleop_core.bag import iter_raw
+from teleop_core.wire import decode_joint_state
 
 SETTLE_S = 2.0
-TARGETS = {
-    "delivered_min": 0.995,
-    "added_latency_p99_max_s": 0.002,
-    "delay_error_p99_max_s": 0.001,
+TARGETS = {"consumed_min": 0.995, "recorded_min": 0.995, "added_latency_p99_max_s": 0.002,
+           "delay_error_p99_max_s": 0.001, "cpu_total_max_percent": 100.0}
+"""The issue's targets (fractions; s; % of the machine's 200 %)."""
+DELAY_S = 0.3
+"""Emulated delay of the default config, each way."""
+STREAMS = {
+    # topic: (publishing node, its diagnostics key)
+    "/master/device/state": ("/master/sim", "published /master/device/state"),
+    "/master/device/command": ("/master/controller", "published /master/device/command"),
+    "/master/slave_command": ("/master/controller", "published /master/slave_command"),
+    "/slave/device/state": ("/slave/sim", "published /slave/device/state"),
+    "/slave/device/command": ("/slave/controller", "published /slave/device/command"),
+    "/slave/state": ("/slave/controller", "published /slave/state"),
+    "/slave/remote/slave_command": ("channel", "published /slave/remote/slave_command"),
+    "/master/remote/slave_state": ("channel", "published /master/remote/slave_state"),
 }
-"""The graph's timing targets (fraction; s)."""
-SITES = (("master", "/master/sim", "/master/controller"),
-         ("slave", "/slave/sim", "/slave/controller"))
 
 
 def _cpu_seconds(pid: int) -> float:
@@ -50,133 +62,151 @@ def _cpu_seconds(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
-def _delays(config_params: list[Path]) -> dict[str, float]:
-    delays = {"forward": 0.3, "backward": 0.3}
-    for path in config_params:
-        doc = yaml.safe_load(path.read_text(encoding="utf-8")) or {}
-        params = (doc.get("/channel") or {}).get("ros__parameters", {})
-        for direction, value in delays.items():
-            delays[direction] = float(params.get(f"{direction}.delay", value))
-    return delays
+def _self_cpu() -> float:
+    usage = resource.getrusage(resource.RUSAGE_SELF)
+    return usage.ru_utime + usage.ru_stime
 
 
 def _f(values: dict[str, str], key: str) -> float:
     return float(values.get(key, "nan"))
 
 
-def measure(config_name: str, seconds: float, domain_id: int, realtime: bool | None
-            ) -> dict[str, Any]:
-    """Run the graph and return the measured numbers."""
-    config = load_config(config_name)
-    delays = _delays(list(config.params))
-    load_before = os.getloadavg()
-    with Graph(config, domain_id=domain_id, realtime=realtime) as g:
+def _d(a: dict[str, dict[str, str]], b: dict[str, dict[str, str]], node: str, key: str) -> float:
+    return _f(b.get(node, {}), key) - _f(a.get(node, {}), key)
+
+
+def _channel_published(status: dict[str, dict[str, str]], topic: str) -> float:
+    for name, values in status.items():
+        if name.startswith("channel/") and f"published {topic}" in values:
+            return _f(values, f"published {topic}")
+    return math.nan
+
+
+def measure(layout: str, fifo: bool, seconds: float, domain_id: int) -> dict[str, Any]:
+    """Run the graph in `layout` and return the measured numbers."""
+    config = load_config("default")
+    bag = Path(tempfile.mkdtemp(prefix="teleop-bench-")) / "bag"
+    marks: list[tuple[float, dict[str, dict[str, str]]]] = []
+    with Graph(config, domain_id=domain_id, realtime=fifo, layout=layout,  # type: ignore[arg-type]
+               record=bag) as g:
         realtime_used = g.realtime
         g.wait_connected(60.0)
         status = watch(g)
         g.start_scenario()
         g.run(SETTLE_S)
         g.trigger("/channel/reset_statistics")
-        g.run(1.1)  # every node publishes its diagnostics once
-        start_status = {k: dict(v) for k, v in status.items()}
+        g.run(1.1)
+        start = {k: dict(v) for k, v in status.items()}
+        marks.append((time.time(), start))
         pids = {name: p.pid for name, p in g.processes.items() if p.pid is not None}
         cpu0 = {name: _cpu_seconds(pid) for name, pid in pids.items()}
+        self0 = _self_cpu()
         t0 = time.monotonic()
         g.run(seconds)
-        g.run(1.1)
         wall = time.monotonic() - t0
         cpu = {name: 100.0 * (_cpu_seconds(pid) - cpu0[name]) / wall
                for name, pid in pids.items()}
-        end_status = {k: dict(v) for k, v in status.items()}
-    load_after = os.getloadavg()
-
-    out: dict[str, Any] = {"config": config_name, "seconds": wall, "realtime": realtime_used,
-                           "cpu_percent": cpu,
-                           "cpu_total_percent": sum(cpu.values()),
-                           "load_average_before": load_before,
-                           "load_average_after": load_after}
-    for site, sim, controller in SITES:
-        s0, s1 = start_status[sim], end_status[sim]
-        c0, c1 = start_status[controller], end_status[controller]
-        device_s = _f(s1, "stamp") - _f(s0, "stamp")
-        samples = _f(s1, "samples") - _f(s0, "samples")
-        overruns = _f(s1, "overruns") - _f(s0, "overruns")
-        steps = _f(c1, "steps") - _f(c0, "steps")
-        missed = _f(c1, "device_periods_missed") - _f(c0, "device_periods_missed")
-        remote_delay = delays["backward" if site == "master" else "forward"]
+        cpu["harness"] = 100.0 * (_self_cpu() - self0) / wall
+        end = {k: dict(v) for k, v in status.items()}
+        marks.append((time.time(), end))
+        g.run(0.5)
+    out: dict[str, Any] = {"layout": layout, "realtime": realtime_used, "seconds": wall,
+                           "cpu_percent": cpu, "cpu_total_percent": sum(cpu.values())}
+    a, b = start, end
+    consumed = {
+        "/master/controller": _d(a, b, "/master/controller", "steps")
+        / _d(a, b, "/master/sim", "published /master/device/state"),
+        "/slave/controller": _d(a, b, "/slave/controller", "steps")
+        / _d(a, b, "/slave/sim", "published /slave/device/state"),
+        "/slave/estimator": _d(a, b, "/slave/estimator", "received")
+        / _d(a, b, "/slave/controller", "published /slave/state"),
+        "/channel forward": _d(a, b, "channel/forward", "sent")
+        / _d(a, b, "/master/controller", "published /master/slave_command"),
+        "/channel backward": _d(a, b, "channel/backward", "sent")
+        / (_d(a, b, "/slave/controller", "published /slave/state")
+           + _d(a, b, "/slave/estimator", "published /slave/environment")),
+        "/master/controller remote": (_d(a, b, "/master/controller", "remote_received")
+                                      + _d(a, b, "/master/controller", "environment_received"))
+        / _d(a, b, "channel/backward", "delivered"),
+        "/slave/controller remote": _d(a, b, "/slave/controller", "remote_received")
+        / _d(a, b, "channel/forward", "delivered"),
+    }
+    out["consumed"] = consumed
+    out["recorded"], out["record_latency_p99_s"] = _recorded(bag, marks)
+    for site, delay in (("master", DELAY_S), ("slave", DELAY_S)):
+        c = b[f"/{site}/controller"]
         out[site] = {
-            "device_rate_hz": samples / device_s,
-            "overrun_fraction": overruns / (samples + overruns),
-            "missed_fraction": missed / (steps + missed),
-            "period_jitter_p50_s": _f(c1, "period_jitter_p50_s"),
-            "period_jitter_p99_s": _f(c1, "period_jitter_p99_s"),
-            "device_latency_p50_s": _f(c1, "device_latency_p50_s"),
-            "device_latency_p99_s": _f(c1, "device_latency_p99_s"),
-            "added_latency_p50_s": _f(c1, "remote_age_p50_s") - remote_delay,
-            "added_latency_p99_s": _f(c1, "remote_age_p99_s") - remote_delay,
-            "safe_transitions": _f(c1, "safe_transitions") - _f(c0, "safe_transitions"),
+            "period_jitter_p50_s": _f(c, "period_jitter_p50_s"),
+            "period_jitter_p99_s": _f(c, "period_jitter_p99_s"),
+            "added_latency_p50_s": _f(c, "remote_age_p50_s") - delay,
+            "added_latency_p99_s": _f(c, "remote_age_p99_s") - delay,
+            "safe_transitions": _d(a, b, f"/{site}/controller", "safe_transitions"),
         }
     for direction in ("forward", "backward"):
-        c = end_status[f"channel/{direction}"]
-        sent = _f(c, "sent")
+        c = b[f"channel/{direction}"]
         out[f"channel_{direction}"] = {
-            "sent": sent,
-            "delivered_fraction": 1.0 - _f(c, "lost") / sent if sent else math.nan,
-            "delay_p50_s": _f(c, "delay_p50_s"),
             "delay_error_p50_s": _f(c, "delay_error_p50_s"),
             "delay_error_p99_s": _f(c, "delay_error_p99_s"),
-            "delay_error_max_s": _f(c, "delay_error_max_s"),
         }
     return out
 
 
+def _recorded(bag: Path, marks: list[tuple[float, dict[str, dict[str, str]]]]
+              ) -> tuple[dict[str, float], float]:
+    """Per stream: messages in the bag published inside the window / messages published in
+    it; and the p99 of log time − stamp for the device states (receive − publish)."""
+    (t0, a), (t1, b) = marks
+    counts = dict.fromkeys(STREAMS, 0)
+    lags: list[float] = []
+    for topic, _, log_ns, data in iter_raw(bag, list(STREAMS)):
+        if t0 <= log_ns * 1e-9 <= t1:
+            counts[topic] += 1
+            if topic.endswith("device/state"):
+                lags.append(log_ns * 1e-9 - decode_joint_state(data).stamp)
+    out = {}
+    for topic, (node, key) in STREAMS.items():
+        published = (_channel_published(b, topic) - _channel_published(a, topic)
+                     if node == "channel" else _d(a, b, node, key))
+        out[topic] = counts[topic] / published if published else math.nan
+    lags.sort()
+    return out, lags[int(0.99 * (len(lags) - 1))] if lags else math.nan
+
+
 def _ms(x: float) -> str:
-    return f"{x * 1e3:7.3f} ms"
+    return f"{x * 1e3:.2f} ms"
 
 
-def report(m: dict[str, Any]) -> str:
-    """Human-readable report with the targets."""
-    scheduling = "SCHED_FIFO" if m["realtime"] else "normal scheduling"
-    lines = [f"graph {m['config']} ({scheduling}): {m['seconds']:.1f} s measured; load average "
-             f"{m['load_average_before'][0]:.2f} before, {m['load_average_after'][0]:.2f} after"]
-    worst_delivered = 1.0
-    worst_added = 0.0
-    for site, _, _ in SITES:
-        s = m[site]
-        worst_delivered = min(worst_delivered, 1.0 - s["missed_fraction"])
-        worst_added = max(worst_added, s["added_latency_p99_s"])
-        lines += [
-            f"  {site}: device {s['device_rate_hz']:7.1f} samples/s (simulator overruns "
-            f"{100 * s['overrun_fraction']:.2f} %), periods missed at the controller "
-            f"{100 * s['missed_fraction']:.2f} %, safe transitions {s['safe_transitions']:.0f}",
-            f"    period jitter p50 {_ms(s['period_jitter_p50_s'])}  p99 "
-            f"{_ms(s['period_jitter_p99_s'])};  device→controller p50 "
-            f"{_ms(s['device_latency_p50_s'])}  p99 {_ms(s['device_latency_p99_s'])}",
-            f"    added latency (remote age − emulated delay) p50 "
-            f"{_ms(s['added_latency_p50_s'])}  p99 {_ms(s['added_latency_p99_s'])}",
-        ]
-    worst_error = 0.0
-    for direction in ("forward", "backward"):
-        c = m[f"channel_{direction}"]
-        worst_delivered = min(worst_delivered, c["delivered_fraction"])
-        worst_error = max(worst_error, c["delay_error_p99_s"])
+def report(runs: list[dict[str, Any]]) -> str:
+    """One table row per run, and the targets."""
+    lines = ["| layout | scheduling | CPU total (% of 200) | per process | consumed (min) | "
+             "recorded (min) | jitter p50/p99 | added latency p50/p99 | delay error p50/p99 |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    for m in runs:
+        per = ", ".join(f"{n} {c:.0f}" for n, c in m["cpu_percent"].items())
+        consumed = min(m["consumed"].values())
+        recorded = min(m["recorded"].values())
+        jitter = max(m[s]["period_jitter_p99_s"] for s in ("master", "slave"))
+        jitter50 = max(m[s]["period_jitter_p50_s"] for s in ("master", "slave"))
+        added = max(m[s]["added_latency_p99_s"] for s in ("master", "slave"))
+        added50 = max(m[s]["added_latency_p50_s"] for s in ("master", "slave"))
+        error = max(m[f"channel_{d}"]["delay_error_p99_s"] for d in ("forward", "backward"))
+        error50 = max(m[f"channel_{d}"]["delay_error_p50_s"] for d in ("forward", "backward"))
         lines.append(
-            f"  channel {direction}: delivered {100 * c['delivered_fraction']:.2f} % of "
-            f"{c['sent']:.0f}; delay error p50 {_ms(c['delay_error_p50_s'])}  p99 "
-            f"{_ms(c['delay_error_p99_s'])}  max {_ms(c['delay_error_max_s'])}")
-    lines.append("  CPU (% of one core): " + ", ".join(
-        f"{name} {pct:.0f}" for name, pct in m["cpu_percent"].items())
-        + f"; total {m['cpu_total_percent']:.0f}")
-    checks = [
-        ("delivered ≥ 99.5 %", worst_delivered >= TARGETS["delivered_min"],
-         f"{100 * worst_delivered:.2f} %"),
-        ("added latency p99 ≤ 2 ms", worst_added <= TARGETS["added_latency_p99_max_s"],
-         _ms(worst_added)),
-        ("channel delay error p99 ≤ 1 ms", worst_error <= TARGETS["delay_error_p99_max_s"],
-         _ms(worst_error)),
-    ]
-    for name, ok, value in checks:
-        lines.append(f"  target {name:32s} {'met' if ok else 'MISSED'} ({value.strip()})")
+            f"| {m['layout']} | {'SCHED_FIFO' if m['realtime'] else 'normal'} | "
+            f"{m['cpu_total_percent']:.0f} | {per} | {100 * consumed:.2f} % | "
+            f"{100 * recorded:.2f} % | {_ms(jitter50)} / {_ms(jitter)} | "
+            f"{_ms(added50)} / {_ms(added)} | {_ms(error50)} / {_ms(error)} |")
+    lines.append("")
+    lines.append("targets: CPU ≤ 100 % of the machine's 200 %, consumed and recorded ≥ 99.5 %, "
+                 "added latency p99 ≤ 2 ms, channel delay error p99 ≤ 1 ms")
+    for m in runs:
+        worst = min(m["consumed"], key=m["consumed"].__getitem__)
+        worst_rec = min(m["recorded"], key=m["recorded"].__getitem__)
+        lines.append(f"  {m['layout']:9s} {'fifo' if m['realtime'] else 'normal':6s}: least "
+                     f"consumed {worst} {100 * m['consumed'][worst]:.2f} %, least recorded "
+                     f"{worst_rec} {100 * m['recorded'][worst_rec]:.2f} %, bag receive − "
+                     f"publish p99 {_ms(m['record_latency_p99_s'])}, safe transitions "
+                     f"{m['master']['safe_transitions']:.0f}/{m['slave']['safe_transitions']:.0f}")
     return "\n".join(lines)
 
 
@@ -184,14 +214,24 @@ def main(argv: list[str] | None = None) -> int:
     """Command line."""
     parser = argparse.ArgumentParser(description=__doc__.split("\n", 1)[0])
     parser.add_argument("--seconds", type=float, default=20.0)
-    parser.add_argument("--config", default="default")
+    parser.add_argument("--rounds", type=int, default=1)
+    parser.add_argument("--layouts", default="composed,per-node")
+    parser.add_argument("--scheduling", default="normal,fifo")
     parser.add_argument("--domain-id", type=int, default=90)
-    parser.add_argument("--no-realtime", action="store_true",
-                        help="normal scheduling even where SCHED_FIFO is permitted")
     parser.add_argument("--json", action="store_true", help="print the numbers as JSON")
     args = parser.parse_args(argv)
-    m = measure(args.config, args.seconds, args.domain_id, False if args.no_realtime else None)
-    print(json.dumps(m, indent=2) if args.json else report(m))
+    schedules = [s == "fifo" for s in args.scheduling.split(",")]
+    if True in schedules and not realtime_permitted(30):
+        print("bench_graph: SCHED_FIFO not permitted for this user: normal scheduling only",
+              file=sys.stderr)
+        schedules = [False]
+    runs = []
+    for _ in range(args.rounds):
+        for fifo in schedules:
+            for layout in args.layouts.split(","):
+                runs.append(measure(layout, fifo, args.seconds, args.domain_id))
+                print(report(runs[-1:]).splitlines()[2], file=sys.stderr, flush=True)
+    print(json.dumps(runs, indent=2) if args.json else report(runs))
     return 0
 
 

@@ -22,5 +22,8 @@ setup(
         "duplication for serialized messages."
     ),
     license="Apache-2.0",
-    entry_points={"console_scripts": ["teleop_channel_node = teleop_channel.node:main"]},
+    entry_points={
+        "console_scripts": ["teleop_channel_node = teleop_channel.node:main"],
+        "teleop.components": ["teleop_channel_node = teleop_channel.node:component"],
+    },
 )

@@ -22,5 +22,8 @@ setup(
         "at the slave site."
     ),
     license="Apache-2.0",
-    entry_points={"console_scripts": ["teleop_estimator_node = teleop_estimator.node:main"]},
+    entry_points={
+        "console_scripts": ["teleop_estimator_node = teleop_estimator.node:main"],
+        "teleop.components": ["teleop_estimator_node = teleop_estimator.node:component"],
+    },
 )

@@ -26,6 +26,7 @@ setup(
         "console_scripts": [
             "teleop_hardware_node = teleop_hardware.node:main",
             "teleop_emulated_drive = teleop_hardware.emulated_drive:main",
-        ]
+        ],
+        "teleop.components": ["teleop_hardware_node = teleop_hardware.node:component"],
     },
 )

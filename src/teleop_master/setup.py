@@ -22,5 +22,8 @@ setup(
         "local rendering of the estimated environment."
     ),
     license="Apache-2.0",
-    entry_points={"console_scripts": ["teleop_master_node = teleop_master.node:main"]},
+    entry_points={
+        "console_scripts": ["teleop_master_node = teleop_master.node:main"],
+        "teleop.components": ["teleop_master_node = teleop_master.node:component"],
+    },
 )

@@ -22,5 +22,8 @@ setup(
         "device node."
     ),
     license="Apache-2.0",
-    entry_points={"console_scripts": ["teleop_sim_node = teleop_sim.node:main"]},
+    entry_points={
+        "console_scripts": ["teleop_sim_node = teleop_sim.node:main"],
+        "teleop.components": ["teleop_sim_node = teleop_sim.node:component"],
+    },
 )

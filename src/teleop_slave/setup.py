@@ -22,5 +22,8 @@ setup(
         "delayed command from the master."
     ),
     license="Apache-2.0",
-    entry_points={"console_scripts": ["teleop_slave_node = teleop_slave.node:main"]},
+    entry_points={
+        "console_scripts": ["teleop_slave_node = teleop_slave.node:main"],
+        "teleop.components": ["teleop_slave_node = teleop_slave.node:component"],
+    },
 )

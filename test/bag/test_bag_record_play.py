@@ -31,6 +31,7 @@ from rclpy.duration import Infinite
 from rclpy.experimental.events_executor import EventsExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from ros_messages import to_joint_state
 from rosbags.interfaces import QosDurability, QosReliability
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -49,9 +50,9 @@ from teleop_bringup.bag_tools import (
 )
 from teleop_core.bag import BagWriter, bag_info, iter_joint_samples, iter_messages, iter_raw
 from teleop_core.bag.writer import QOS_PROFILES
-from teleop_core.contract import CLOCK_QOS, ENVIRONMENT_QOS, to_joint_state
 from teleop_core.errors import ConfigError
 from teleop_core.samples import JointSample
+from teleop_runtime.contract import CLOCK_QOS, ENVIRONMENT_QOS
 
 from teleop_bringup import cli
 

@@ -1,4 +1,5 @@
-"""BagWriter: rosbag2 layout, metadata.yaml, QoS, message layouts shared with `contract`."""
+"""BagWriter: rosbag2 layout, metadata.yaml, QoS, message layouts shared with `contract`, and
+chunks of messages written as single writes write them."""
 
 from __future__ import annotations
 
@@ -7,7 +8,9 @@ import time
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
+import ros_messages as contract
 import yaml
 from mcap.reader import make_reader
 from rclpy.serialization import deserialize_message, serialize_message
@@ -15,8 +18,13 @@ from sensor_msgs.msg import JointState
 from teleop_core.bag import BagWriter, iter_environment, iter_joint_samples, iter_raw, iter_wrench
 from teleop_core.errors import BagError, ConfigError
 from teleop_core.samples import EnvironmentEstimate, JointSample
-
-from teleop_core import contract
+from teleop_core.wire import (
+    JointArrays,
+    Payloads,
+    encode_joint_arrays,
+    encode_wrench_arrays,
+    stamps_to_ns,
+)
 
 JOINT = "sensor_msgs/msg/JointState"
 
@@ -230,3 +238,64 @@ def test_write_throughput(tmp_path: Path) -> None:
     rate = n / (time.perf_counter() - t0)
     print(f"\nBagWriter.write_joint_sample: {rate / 1e3:.0f} k msg/s ({n} messages)")
     assert _metadata(tmp_path / "fast")["message_count"] == n
+
+
+def _columns(n: int, echo_every: int) -> tuple[np.ndarray, list[tuple[str, Payloads]]]:
+    """Stamps (ns) and three topics' messages: master, slave with echo on some rows, wrench."""
+    rng = np.random.default_rng(7)
+    t = np.arange(n) * 2e-4
+    nan = np.full(n, math.nan)
+    echo = np.where(np.arange(n) % echo_every == 0, t - 0.01, math.nan) if echo_every else nan
+    master = JointArrays(t, rng.normal(size=n), rng.normal(size=n), rng.normal(size=n), nan)
+    slave = JointArrays(t, rng.normal(size=n), rng.normal(size=n), rng.normal(size=n), echo)
+    return stamps_to_ns(t), [
+        ("/master/state", encode_joint_arrays(master, "master")),
+        ("/slave/state", encode_joint_arrays(slave, "slave")),
+        ("/slave/sim/environment_force", encode_wrench_arrays(t, rng.normal(size=n))),
+    ]
+
+
+@pytest.mark.parametrize("echo_every", [0, 1, 3, 4000], ids=["no-echo", "echo", "alternating",
+                                                            "runs"])
+def test_interleaved_rows_write_the_file_that_single_writes_write(
+    tmp_path: Path, echo_every: int
+) -> None:
+    """Chunks of messages (several MCAP chunks' worth) give the per-message bag byte for byte."""
+    ns, columns = _columns(30_000, echo_every)
+    types = {"/slave/sim/environment_force": "geometry_msgs/msg/WrenchStamped"}
+    for name in ("single", "rows"):
+        with BagWriter(tmp_path / name / "bag") as w:
+            w.write_joint_sample("/first", JointSample(0.0, 1.0, 2.0, 3.0), "j")
+            for topic, _ in columns:
+                w.add_topic(topic, types.get(topic, JOINT))
+            if name == "single":
+                for k, t in enumerate(ns.tolist()):
+                    for topic, payloads in columns:
+                        w.write_raw(topic, t, payloads.message(k))
+            else:
+                w.write_interleaved(ns[:1000], [(t, p.part(0, 1000)) for t, p in columns])
+                w.write_interleaved(ns[1000:], [(t, p.part(1000)) for t, p in columns])
+            w.write_wrench("/last", 9.0, 1.0)
+    single = (tmp_path / "single" / "bag" / "bag.mcap").read_bytes()
+    assert len(single) > 3 * 2**20  # several chunks
+    assert (tmp_path / "rows" / "bag" / "bag.mcap").read_bytes() == single
+    assert ((tmp_path / "rows" / "bag" / "metadata.yaml").read_text()
+            == (tmp_path / "single" / "bag" / "metadata.yaml").read_text())
+    read = list(iter_joint_samples(tmp_path / "rows" / "bag", "/slave/state"))
+    assert [contract.to_joint_state(s, "slave") for s in read[:3]] == [
+        deserialize_message(columns[1][1].message(k), JointState) for k in range(3)]
+
+
+def test_interleaved_rows_are_checked(tmp_path: Path) -> None:
+    ns, columns = _columns(10, 0)
+    with BagWriter(tmp_path / "b") as w:
+        with pytest.raises(BagError, match="not added"):
+            w.write_interleaved(ns, columns)
+        w.add_topic("/master/state", JOINT)
+        with pytest.raises(BagError, match="9 messages for 10 log times"):
+            w.write_interleaved(ns, [("/master/state", columns[0][1].part(1))])
+        with pytest.raises(BagError, match="negative"):
+            w.write_interleaved(ns - 1, [columns[0]])
+        w.write_interleaved(ns[:0], [("/master/state", columns[0][1].part(0, 0))])
+        w.write_interleaved(ns, [columns[0]])
+    assert _metadata(tmp_path / "b")["message_count"] == 10

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -18,6 +19,9 @@ from teleop_slave.controller import SlaveConfig, SlaveController
 
 DT = 1e-3
 FRICTIONLESS = ObserverConfig(friction=ObserverConfig().friction.__class__())
+IDEAL = replace(LM2070, position_min_m=-1e3, position_max_m=1e3, speed_limit_m_s=1e3)
+"""The ideal plant of `_run` has no end stops: without the predictor it leaves the LM2070's
+travel and speed, whose samples the controllers' guards would drop."""
 
 
 def _run(delay_c: float, delay_m: float, seconds: float, q_s0: float,
@@ -26,8 +30,9 @@ def _run(delay_c: float, delay_m: float, seconds: float, q_s0: float,
     gains = MotionGains()
     master = MasterController(MasterConfig(
         dt=DT, observers=FRICTIONLESS, mode=ControlMode.MOTION, predictor=predictor,
-        force_feedback=ForceFeedback.NONE, motion=gains))
-    slave = SlaveController(SlaveConfig(dt=DT, observers=FRICTIONLESS, convergence=gains))
+        force_feedback=ForceFeedback.NONE, motion=gains, slave_nominal=IDEAL))
+    slave = SlaveController(SlaveConfig(dt=DT, observers=FRICTIONLESS, convergence=gains,
+                                        nominal=IDEAL))
     rng = np.random.default_rng(0)
     fwd: DelayLine[JointSample] = DelayLine(ConstantDelay(delay_c), rng)
     bwd: DelayLine[JointSample] = DelayLine(ConstantDelay(delay_m), rng)

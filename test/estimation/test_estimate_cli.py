@@ -13,14 +13,11 @@ import pytest
 from teleop_bringup.cli import main
 from teleop_bringup.dataset import Experiment, SinusoidMotion, write_bag
 from teleop_bringup.estimate import EstimateConfig, convergence_time, estimate_bag
-from teleop_core.bag import BagWriter, iter_joint_samples, iter_raw
-from teleop_core.bag.fast_joint_state import (
-    iter_joint_arrays,
-    joint_state_cdr,
-    wrench_stamped_cdr,
-)
+from teleop_core.bag import BagWriter, iter_joint_samples, iter_messages, iter_raw
+from teleop_core.bag.decode import iter_joint_arrays
 from teleop_core.bag.writer import JOINT_STATE, TYPESTORE
 from teleop_core.samples import JointSample
+from teleop_core.wire import encode_joint_state, encode_wrench, ns_to_stamp
 from teleop_sim.environments import MATERIALS
 
 STATE = "/slave/state"
@@ -44,19 +41,26 @@ def _run(argv: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, str,
     return status, out, err
 
 
-# --- fast JointState coding --------------------------------------------------------------
+# --- chunked JointState decoding ---------------------------------------------------------
 
 
-def test_encoders_match_the_bag_writer_byte_for_byte(tmp_path: Path) -> None:
+def joint_state_cdr(
+    stamp_ns: int, joint: str, position: float, velocity: float, effort: float
+) -> bytes:
+    """The codec's one-joint JointState (no echo) at `stamp_ns`."""
+    return encode_joint_state(JointSample(ns_to_stamp(stamp_ns), position, velocity, effort),
+                              joint)
+
+
+def test_the_bag_writer_stores_the_codec_bytes(tmp_path: Path) -> None:
     sample = JointSample(12.3456789, 0.0123, -0.004, 2.5)
     with BagWriter(tmp_path / "b") as bag:
         bag.write_joint_sample(STATE, sample, "slave")
         bag.write_wrench("/w", 12.3456789, -1.25)
     (_, _, _, js), = iter_raw(tmp_path / "b", STATE)
     (_, _, _, w), = iter_raw(tmp_path / "b", "/w")
-    ns = round(sample.stamp * 1e9)
-    assert joint_state_cdr(ns, "slave", 0.0123, -0.004, 2.5) == bytes(js)
-    assert wrench_stamped_cdr(ns, "", -1.25) == bytes(w)
+    assert encode_joint_state(sample, "slave") == bytes(js)
+    assert encode_wrench(12.3456789, -1.25, "") == bytes(w)
 
 
 def _write_states(path: Path, messages: list[bytes]) -> None:
@@ -90,12 +94,16 @@ def test_decoder_equals_the_generic_reader_on_mixed_layouts(tmp_path: Path) -> N
         joint_state_cdr(1_700_000_000_123_456_789, "slave", 0.1, 0.2, 0.3),  # epoch stamp
     ]
     _write_states(tmp_path / "mixed", messages)
-    generic = np.array([tuple(s) for s in iter_joint_samples(tmp_path / "mixed", STATE)])
+    scalar = np.array([tuple(s) for s in iter_joint_samples(tmp_path / "mixed", STATE)])
     for chunk_size in (1, 4, 4096):
         fast = np.concatenate([np.column_stack(c) for c in
                                iter_joint_arrays(tmp_path / "mixed", STATE, chunk=chunk_size)])
-        np.testing.assert_array_equal(fast[:-1], generic[:-1])
-        np.testing.assert_allclose(fast[-1], generic[-1], rtol=1e-15)  # within an ulp
+        np.testing.assert_array_equal(fast, scalar)
+    # the codec reads the layouts rosbags' generic deserializer reads, to the ulp of a stamp
+    generic = [(m.header.stamp.sec * 10**9 + m.header.stamp.nanosec) / 10**9  # type: ignore[attr-defined]
+               for _, _, m in iter_messages(tmp_path / "mixed", STATE)]
+    np.testing.assert_array_equal(scalar[:-1, 0], generic[:-1])
+    np.testing.assert_allclose(scalar[-1, 0], generic[-1], rtol=1e-15)  # epoch: within an ulp
 
 
 def test_decoder_rejects_corrupt_messages(tmp_path: Path) -> None:

@@ -12,7 +12,7 @@ from teleop_bringup.cli import main
 from teleop_bringup.experiment.metrics import compute_metrics
 from teleop_bringup.experiment.runner import run
 from teleop_bringup.experiment.scenarios import scenario
-from teleop_core.bag.reader import bag_info, iter_joint_samples
+from teleop_core.bag import bag_info, iter_joint_samples
 
 from teleop_core import topics
 

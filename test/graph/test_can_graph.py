@@ -1,13 +1,15 @@
 """The `can` graph: the default loop with both devices behind CANopen (emulated CiA 402 drives).
 
-Runs a short scenario through `default` (sim nodes, with the drives' one-period setpoint
-latency: SETPOINT_LATENCY) and through `can` (per site an emulated drive on its own
-udp_multicast port and a `teleop_hardware_node`), both at TEST_RATE_HZ (250 Hz; the `can`
-config's 500 Hz leaves the two cores no headroom, docs/hardware.md), and checks that the CAN
-graph connects, that the loop runs (both device topics at about the configured rate, neither
-controller in its safe state once the scenario runs) and that its closed-loop metrics (position
-tracking RMSE, force transparency RMSE with the drives' ground truth) stay within a noise band
-of the sim-node run. docs/hardware.md ("Full graph through CAN") lists measured numbers.
+Runs a short scenario through `default` (sim nodes composed with their controllers, with the
+drives' one-period setpoint latency: SETPOINT_LATENCY) and through `can` (per site an emulated
+drive on its own udp_multicast port, and a `teleop_hardware_node` composed with the site's
+controller through the same in-process interface), both at TEST_RATE_HZ (1 kHz, the configs'
+rate), and checks that the CAN graph connects, that the loop runs (both device topics at about
+the configured rate, every controller consuming at least MIN_CONSUMED of its device's samples,
+neither controller in its safe state once the scenario runs) and that its closed-loop metrics
+(position tracking RMSE, force transparency RMSE with the drives' ground truth) stay within a
+noise band of the sim-node run. docs/hardware.md ("Full graph through CAN") lists measured
+numbers.
 
 Robustness on two shared cores: the rate (and port) overrides go into a params file written
 once (not Graph's `overrides=`, whose file is rewritten while processes start); the scenario
@@ -32,6 +34,7 @@ import numpy as np
 import pytest
 import yaml
 from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.qos import QoSProfile, ReliabilityPolicy
 from teleop_bringup.commands.demo import (
     JOINT_TOPICS,
     WRENCH_TOPICS,
@@ -41,8 +44,8 @@ from teleop_bringup.commands.demo import (
 from teleop_bringup.experiment.metrics import compute_metrics
 from teleop_bringup.experiment.scenarios import build_teleoperation
 from teleop_bringup.graph import Graph, GraphConfig, load_config, observe, watch
-from teleop_core.contract import EVENT_QOS
-from teleop_core.node_runtime import DIAGNOSTICS_TOPIC
+from teleop_core.errors import TeleopError
+from teleop_runtime.diagnostics import DIAGNOSTICS_TOPIC
 
 pytestmark = pytest.mark.ros
 
@@ -54,11 +57,9 @@ TAIL_S = 0.5
 ENGAGED_FROM_S = 0.5
 """After 0.5 s of scenario time the link has been up for longer than the watchdogs: from then
 on neither controller may be in its safe state."""
-TEST_RATE_HZ = 250.0
-"""Rate of both runs (Hz). The `can` config's 500 Hz takes 165–180 % of the two cores, and one
-run in four or five then has a controller stall past its 50 ms watchdog (a scheduling stall:
-the metrics of such a run are its outage); at 250 Hz the graph leaves headroom.
-docs/hardware.md has the 500 Hz figures."""
+TEST_RATE_HZ = 1000.0
+"""Rate of both runs (Hz): the configs' own. (With one process per node the `can` graph did not
+fit the two cores at 1 kHz and this test ran at 250 Hz; docs/hardware.md has those figures.)"""
 SETPOINT_LATENCY = 1
 """Device periods the sim nodes of the `default` run hold a command back (their
 `setpoint_latency`): a CiA 402 drive in CST applies a setpoint at the SYNC after it arrives,
@@ -67,7 +68,14 @@ at 500 Hz (docs/hardware.md), which is the drive's timing, not the CAN path's.""
 DEVICES = {"default": ("/master/sim", "/slave/sim"),
            "can": ("/master/hardware", "/slave/hardware")}
 """The device nodes of each config (their /diagnostics count the samples they published)."""
+PUBLISHED = {"default": "samples", "can": "published"}
+"""The device nodes' /diagnostics counter of the device/state samples they published."""
 CONTROLLERS = ("/master/controller", "/slave/controller")
+MIN_CONSUMED = 0.995
+"""Fraction of its device's published samples each controller must have consumed (its own
+`steps`, from /diagnostics, over the scenario): the graph's delivery target."""
+DIAGNOSTICS_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+"""The probe's /diagnostics queue: deep enough that no report is lost while it is starved."""
 MIN_RATE_FRACTION = 0.9
 """Device samples per second, at least, as a fraction of the configured rate (counted by the
 device nodes themselves: the probe, under normal scheduling, may miss messages)."""
@@ -97,6 +105,9 @@ class Run:
     (safe transitions counted by the node) and by what the probe saw (NaN prediction / echo)."""
     coverage: dict[str, float]
     """Per recorded stream: fraction of its samples over the scenario the probe saw."""
+    consumed: dict[str, float]
+    """Per controller: its steps over the samples its device published, over the scenario
+    (from the nodes' own /diagnostics counters)."""
 
 
 def _isolated(config: GraphConfig) -> tuple[GraphConfig, dict[str, dict[str, Any]]]:
@@ -107,11 +118,11 @@ def _isolated(config: GraphConfig) -> tuple[GraphConfig, dict[str, dict[str, Any
     processes = []
     for spec in config.processes:
         args = list(spec.args)
-        if spec.executable == "teleop_emulated_drive":
-            args[args.index("--port") + 1] = str(ports[spec.namespace])
+        if spec.nodes[0].executable == "teleop_emulated_drive":
+            args[args.index("--port") + 1] = str(ports[spec.nodes[0].namespace])
         processes.append(dataclasses.replace(spec, args=tuple(args)))
-    overrides = {p.node: {"can.port": ports[p.namespace]} for p in config.processes
-                 if p.executable == "teleop_hardware_node"}
+    overrides = {n.node: {"can.port": ports[n.namespace]} for n in config.nodes
+                 if n.executable == "teleop_hardware_node"}
     return dataclasses.replace(config, processes=tuple(processes)), overrides
 
 
@@ -155,8 +166,8 @@ def _run(name: str, rate: float, tmp_path: Path) -> Run:
     params: dict[str, dict[str, Any]] = {}
     if name == "can":
         config, params = _isolated(config)
-    for p in config.processes:
-        params.setdefault(p.node, {})["rate_hz"] = rate
+    for n in config.nodes:
+        params.setdefault(n.node, {})["rate_hz"] = rate
     if name == "default":
         for node in DEVICES[name]:
             params[node]["setpoint_latency"] = SETPOINT_LATENCY
@@ -166,7 +177,9 @@ def _run(name: str, rate: float, tmp_path: Path) -> Run:
                                 scenario_values(config.params, DURATION_S, rate))
     with Graph(config, domain_id=DOMAIN_ID, run_dir=run_dir) as g:
         counts: dict[str, list[tuple[float, int]]] = {n: [] for n in DEVICES[name]}
+        published: dict[str, list[tuple[float, int]]] = {n: [] for n in DEVICES[name]}
         safety: dict[str, list[tuple[float, bool, int]]] = {n: [] for n in CONTROLLERS}
+        steps: dict[str, list[tuple[float, int]]] = {n: [] for n in CONTROLLERS}
 
         def on_diagnostics(msg: DiagnosticArray) -> None:
             stamp = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
@@ -174,12 +187,14 @@ def _run(name: str, rate: float, tmp_path: Path) -> Run:
                 values = {kv.key: kv.value for kv in st.values}
                 if st.name in counts:
                     counts[st.name].append((stamp, int(values["samples"])))
+                    published[st.name].append((stamp, int(values[PUBLISHED[name]])))
                 elif st.name in safety:
                     safety[st.name].append(
                         (stamp, values["safe"] == "true", int(values["safe_transitions"])))
+                    steps[st.name].append((stamp, int(values["steps"])))
 
         g.node.create_subscription(DiagnosticArray, DIAGNOSTICS_TOPIC, on_diagnostics,
-                                   EVENT_QOS)
+                                   DIAGNOSTICS_QOS)
         took = g.wait_connected(40.0)
         # Connected is the topology; the links come up after it (a hardware node may still be
         # configuring): start once both controllers have reported being out of the safe state,
@@ -196,6 +211,15 @@ def _run(name: str, rate: float, tmp_path: Path) -> Run:
         wall = time.monotonic() - start
         cpu = {n: round(100.0 * (_cpu_s(proc.pid) - cpu0[n]) / wall)
                for n, proc in g.processes.items()}
+        # The counters' reports from after the scenario (a starved probe gets them late).
+        end = epoch + DURATION_S + TAIL_S
+        reports = {**published, **steps}
+        try:
+            g.spin_until(lambda: all(r and r[-1][0] > end for r in reports.values()), 10.0,
+                         "the diagnostics after the scenario")
+        except TeleopError as exc:  # measured below on the reports there are
+            late = {n: round(r[-1][0] - end, 2) if r else None for n, r in reports.items()}
+            print(f"{name}: {exc}: last reports (s after the scenario) {late}")
         hardware = {n: dict(s) for n, s in statuses.items() if n.endswith("/hardware")}
     assert g.result.status == dict.fromkeys(g.processes, 0), g.result
     rec = live_recording(obs.joint, obs.wrench, epoch, setup, wall)
@@ -207,6 +231,19 @@ def _run(name: str, rate: float, tmp_path: Path) -> Run:
         (t0, n0), (t1, n1) = seen[0], seen[-1]
         assert t1 - t0 >= 1.0, f"{node}: too few diagnostics"
         rates[node] = (n1 - n0) / (t1 - t0)
+    consumed = {}
+    for controller, device in zip(CONTROLLERS, DEVICES[name], strict=True):
+        # The controller's first and last reports within the scenario; the device's count at
+        # the same instants, interpolated between its own reports (it counts at a steady rate).
+        t_dev, n_dev = np.array(published[device], dtype=float).T
+        inside = [r for r in steps[controller]
+                  if max(epoch + ENGAGED_FROM_S, t_dev[0]) <= r[0] <= min(end, t_dev[-1])]
+        if len(inside) < 2 or inside[-1][0] - inside[0][0] < 1.0:
+            consumed[controller] = math.nan  # too few reports in the scenario: fails below
+            continue
+        (ta, sa), (tb, sb) = inside[0], inside[-1]
+        delivered = float(np.interp(tb, t_dev, n_dev) - np.interp(ta, t_dev, n_dev))
+        consumed[controller] = round((sb - sa) / delivered, 4)
     coverage, gaps = {}, {}
     for topic, samples in obs.joint.items():
         t = np.sort([s.stamp - epoch for s in samples])
@@ -233,9 +270,10 @@ def _run(name: str, rate: float, tmp_path: Path) -> Run:
           f"engaged {engaged} (safe spans seen by the probe {probe_safe}, controllers' "
           f"reports (stamp − epoch, safe, transitions) "
           f"{ {c: [(round(t - epoch, 1), sf, n) for t, sf, n in v] for c, v in safety.items()} }); "
+          f"controllers consumed {consumed} of their device samples; "
           f"probe coverage {coverage}, longest gaps (ms) {gaps}; CPU % of a core {cpu}; "
           f"{hardware}")
-    return Run(metrics, rates, engaged, coverage)
+    return Run(metrics, rates, engaged, coverage, consumed)
 
 
 def test_can_graph_matches_the_sim_graph(tmp_path: Path) -> None:
@@ -257,6 +295,7 @@ def test_can_graph_matches_the_sim_graph(tmp_path: Path) -> None:
     for run in (sim, can):
         assert min(run.coverage.values()) >= MIN_COVERAGE, run.coverage
         assert all(r >= MIN_RATE_FRACTION * rate for r in run.rates.values()), run.rates
+        assert all(c >= MIN_CONSUMED for c in run.consumed.values()), run.consumed
     assert sim.engaged == {"master": True, "slave": True}
     assert can.engaged == {"master": True, "slave": True}
     for run in (sim, can):

@@ -76,8 +76,9 @@ def test_kill_and_restart(tmp_path: Path) -> None:
         "/channel": {"forward.delay": DELAY_S, "backward.delay": DELAY_S},
         "/master/sim": {"motion_start": 0.2},
     }
+    # One process per node: the slave controller dies while its device lives on.
     graph = Graph(load_config("default"), domain_id=DOMAIN_ID, overrides=overrides,
-                  run_dir=tmp_path / "logs")
+                  run_dir=tmp_path / "logs", layout="per-node")
     with graph as g:
         g.wait_connected(30.0)
         obs = observe(g, [topics.MASTER_DEVICE_COMMAND, topics.SLAVE_STATE,
@@ -113,12 +114,12 @@ def test_kill_and_restart(tmp_path: Path) -> None:
         # The slave controller dies: the master sees the slave states stop (after those in
         # flight) and goes safe; the slave's device gets no command: zero force.
         killed = time.time()
-        g.kill("slave")
+        g.kill("slave_controller")
         _wait_past(g, [master_cmd, slave_device], killed + WINDOW_S)
         _goes_safe(master_cmd, killed + DELAY_S, lambda s: s.effort == 0.0, "master")
         _goes_safe(slave_device, killed, lambda s: s.effort == 0.0, "slave device",
                    DEVICE_TIMEOUT_S)
-        g.restart("slave")
+        g.restart("slave_controller")
         g.spin_until(lambda: math.isfinite(slave_state[-1].echo_stamp)
                      and any(s.effort != 0.0 for s in master_cmd[-20:]), RESUME_S,
                      "the slave to resume")

@@ -45,9 +45,16 @@ def _alive_on_domain(domain: int) -> list[int]:
 def test_configs_parse_and_bad_configs_are_reported(tmp_path: Path) -> None:
     assert {"default", "sim-time"} <= set(list_configs())
     default = load_config("default")
-    assert [p.node for p in default.processes] == [
-        "/master/sim", "/slave/sim", "/master/controller", "/slave/controller",
-        "/slave/estimator", "/channel"]
+    assert [[n.node for n in p.nodes] for p in default.processes] == [
+        ["/master/sim", "/master/controller"],
+        ["/slave/sim", "/slave/controller", "/slave/estimator"], ["/channel"]]
+    split = default.with_layout("per-node")
+    assert [p.name for p in split.processes] == [
+        "master_sim", "master_controller", "slave_sim", "slave_controller", "slave_estimator",
+        "channel"]
+    assert [p.nodes for p in split.processes] == [(n,) for n in default.nodes]
+    assert split.expect["/slave/state"] == (1, 2)  # the estimator's subscription too
+    assert split.process("slave_estimator").nice == 5
     assert default.start == ("/master/sim", "/slave/sim")
     assert default.time == "real"
     sim = load_config("sim-time")
@@ -60,7 +67,12 @@ def test_configs_parse_and_bad_configs_are_reported(tmp_path: Path) -> None:
         load_config("no-such-config")
     cases = {
         "unknown: 1\nprocesses: []\n": "unknown keys",
-        "processes: [{name: a, executable: x}]\n": "needs name, executable and node",
+        "processes: [{name: a, executable: x}]\n": "each node needs executable and node",
+        "processes: [{name: a}]\n": "either executable and node, or nodes",
+        "processes: [{name: a, nodes: [{executable: x, node: /a}, {executable: y, node: /b}],"
+        " args: [-v]}]\n": "takes no args",
+        "processes: [{name: a, executable: x, node: /a}, {name: b, executable: x, node: /a}]"
+        "\n": "appears twice",
         "processes: [{name: a, executable: x, node: a}]\n": "must be /ns/name",
         "params: [nope.params.yaml]\nprocesses: [{name: a, executable: x, node: /a}]\n":
             "not found",
@@ -82,11 +94,10 @@ def test_configs_parse_and_bad_configs_are_reported(tmp_path: Path) -> None:
 @pytest.mark.ros
 def test_default_graph_connects_runs_and_stops_cleanly(tmp_path: Path) -> None:
     overrides = {"/channel": {"forward.delay": 0.02, "backward.delay": 0.02}}
-    recorded = ["/slave/state", "/master/sim/operator_force"]
     graph = Graph(load_config("default"), domain_id=DOMAIN_ID, overrides=overrides,
-                  run_dir=tmp_path / "logs", record=tmp_path / "bag", record_topics=recorded)
+                  run_dir=tmp_path / "logs", record=tmp_path / "bag")
     with graph as g:
-        g.wait_connected(60.0)  # the recorder starts up on what the 1 kHz chain leaves
+        g.wait_connected(60.0)
         status = watch(g)
         epoch = g.start_scenario()
         assert abs(epoch - time.time()) < 5.0
@@ -100,12 +111,21 @@ def test_default_graph_connects_runs_and_stops_cleanly(tmp_path: Path) -> None:
         assert status["/slave/controller"]["safe"] == "false"
         assert float(status["channel/forward"]["delivered"]) > 0.0
         pids = [p.pid for p in g.processes.values()]
-    assert set(graph.processes) == {p.name for p in graph.config.processes} | {"recorder"}
+    assert set(graph.processes) == {"master", "slave", "channel"}
     assert graph.result.status == dict.fromkeys(graph.processes, 0)
+    # Every topic of the graph, as each process published it (the composed recorder).
     info = bag_info(tmp_path / "bag")
     counts = {t.name: t.count for t in info.topics}
-    assert set(counts) == set(recorded)
-    assert all(n > 100 for n in counts.values()), counts  # recording from before the start
+    assert {"/master/device/state", "/master/device/command", "/master/slave_command",
+            "/master/state", "/master/slave_prediction", "/master/sim/operator_force",
+            "/slave/device/state", "/slave/device/command", "/slave/state",
+            "/slave/sim/environment_force", "/slave/environment", "/slave/remote/slave_command",
+            "/master/remote/slave_state", "/master/remote/environment", "/diagnostics",
+            "/channel/statistics"} <= set(counts), counts
+    assert counts == graph.recorded
+    # Nothing lost between a publisher and the bag: every device period the controller ran
+    # (its diagnostics' last count) has its command in the bag.
+    assert counts["/master/device/command"] >= int(status["/master/controller"]["steps"])
     assert graph.result.escalated == {}
     for pid in pids:
         with pytest.raises(ProcessLookupError):
@@ -143,7 +163,7 @@ def test_cli_stops_everything_on_sigint(tmp_path: Path) -> None:
         assert cli.stdout is not None
         line = cli.stdout.readline()  # blocks until connected (or the CLI failed)
         assert "connected" in line, line + cli.stderr.read() if cli.stderr else ""
-        assert len(_alive_on_domain(CLI_DOMAIN_ID)) >= 6
+        assert len(_alive_on_domain(CLI_DOMAIN_ID)) >= 3
         cli.send_signal(signal.SIGINT)
         out, err = cli.communicate(timeout=30)
     finally:

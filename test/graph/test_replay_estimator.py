@@ -29,10 +29,10 @@ from diagnostic_msgs.msg import DiagnosticArray
 from sensor_msgs.msg import JointState
 from teleop_bringup.estimate import EstimateConfig, estimate_bag
 from teleop_bringup.graph import Graph, ManagedProcess, load_config, observe, stop_processes
-from teleop_core.bag.fast_joint_state import iter_joint_arrays
-from teleop_core.contract import CONTROL_QOS, EVENT_QOS
-from teleop_core.node_runtime import DIAGNOSTICS_TOPIC
+from teleop_core.bag.decode import iter_joint_arrays
 from teleop_core.samples import EnvironmentEstimate
+from teleop_runtime.contract import CONTROL_QOS, EVENT_QOS
+from teleop_runtime.diagnostics import DIAGNOSTICS_TOPIC
 
 from teleop_core import topics
 

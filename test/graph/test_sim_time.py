@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 from rosgraph_msgs.msg import Clock
 from teleop_bringup.graph import Graph, load_config, observe
-from teleop_core.contract import CLOCK_QOS, from_time
+from teleop_runtime.contract import CLOCK_QOS, from_time
 
 from teleop_core import topics
 

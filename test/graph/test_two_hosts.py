@@ -57,8 +57,9 @@ import rclpy
 from rclpy.experimental.events_executor import EventsExecutor
 from diagnostic_msgs.msg import DiagnosticArray
 from sensor_msgs.msg import JointState
-from teleop_core.contract import CONTROL_QOS, EVENT_QOS
-from teleop_core.node_runtime import DIAGNOSTICS_TOPIC, decode_joint_state
+from teleop_runtime.contract import CONTROL_QOS, EVENT_QOS
+from teleop_runtime.diagnostics import DIAGNOSTICS_TOPIC
+from teleop_core.wire import decode_joint_state
 
 until, out = float(sys.argv[1]), sys.argv[2]
 rclpy.init()
@@ -174,10 +175,10 @@ def test_master_and_slave_sites_on_two_hosts(tmp_path: Path) -> None:
                 env, tmp_path, priority=OBSERVER_PRIORITY if graph.realtime else 0)
             observer.start()
             processes.append(observer)
+            graph.epoch = epoch  # the start nodes get it in their params file
             for spec in graph.config.processes:
-                extra = {"epoch": epoch} if spec.node in graph.config.start else None
                 host = master_host if spec.name in MASTER_HOST else slave_host
-                proc = ManagedProcess(spec.name, _in(host, graph.argv(spec, extra)), env,
+                proc = ManagedProcess(spec.name, _in(host, graph.argv(spec)), env,
                                       tmp_path, spec.nice,
                                       spec.priority if graph.realtime else 0)
                 proc.start()

@@ -22,14 +22,15 @@ from rclpy.experimental.events_executor import EventsExecutor
 from rclpy.lifecycle import TransitionCallbackReturn
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from ros_messages import from_joint_state, to_joint_state
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
-from teleop_core.contract import CONTROL_QOS, from_joint_state, to_joint_state
 from teleop_core.errors import ConfigError
 from teleop_core.samples import JointSample
 from teleop_hardware.node import EXIT_AUTOSTART_FAILED, HardwareDeviceNode
 from teleop_hardware.profile import SAFE_STATES, TARGET_TORQUE, DriveFault, DriveState
 from teleop_hardware.safety import Trip
+from teleop_runtime.contract import CONTROL_QOS
 
 pytestmark = pytest.mark.ros
 

@@ -7,12 +7,13 @@ from pathlib import Path
 
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray
+from ros_messages import to_environment_msg
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from teleop_bringup.graph import Graph, load_config, watch
-from teleop_core.contract import CONTROL_QOS, ENVIRONMENT_QOS, to_environment_msg
-from teleop_core.node_runtime import encode_joint_state
 from teleop_core.samples import EnvironmentEstimate, JointSample
+from teleop_core.wire import encode_joint_state
+from teleop_runtime.contract import CONTROL_QOS, ENVIRONMENT_QOS
 
 from teleop_core import topics
 

@@ -13,11 +13,11 @@ import time
 import pytest
 from sensor_msgs.msg import JointState
 from teleop_bringup.graph import Graph, load_config, observe, watch
-from teleop_core.contract import CONTROL_QOS
 from teleop_core.control.bilateral import BilateralGains
 from teleop_core.device import LM2070
-from teleop_core.node_runtime import encode_joint_state
 from teleop_core.samples import JointSample
+from teleop_core.wire import encode_joint_state
+from teleop_runtime.contract import CONTROL_QOS
 
 from teleop_core import topics
 

@@ -10,7 +10,8 @@ from pathlib import Path
 
 import pytest
 from teleop_bringup.graph import Graph, load_config
-from teleop_core.node_runtime import UNBOUNDED, Param, parameter_table_markdown
+from teleop_core.parameters import Param, parameter_table_markdown
+from teleop_runtime.parameters import UNBOUNDED, descriptor
 
 pytestmark = pytest.mark.ros
 
@@ -95,17 +96,17 @@ def test_runtime_changes_are_validated(tmp_path: Path) -> None:
 
 
 def test_descriptor_carries_range_choices_and_reason() -> None:
-    ranged = Param("x", 1.0, "a float", 0.0, 2.0).descriptor()
+    ranged = descriptor(Param("x", 1.0, "a float", 0.0, 2.0))
     assert ranged.floating_point_range[0].from_value == 0.0
     assert ranged.floating_point_range[0].to_value == 2.0
-    open_ended = Param("y", 1.0, "open", 0.0).descriptor()
+    open_ended = descriptor(Param("y", 1.0, "open", 0.0))
     assert open_ended.floating_point_range[0].to_value == UNBOUNDED
-    counted = Param("n", 3, "an int", 1, 9, read_only=True, reason="fixed").descriptor()
+    counted = descriptor(Param("n", 3, "an int", 1, 9, read_only=True, reason="fixed"))
     assert (counted.integer_range[0].from_value, counted.integer_range[0].to_value) == (1, 9)
     assert counted.read_only
     assert "read-only: fixed" in counted.additional_constraints
     chosen = Param("c", "a", "a choice", choices=("a", "b"))
-    assert "one of: a, b" in chosen.descriptor().additional_constraints
+    assert "one of: a, b" in descriptor(chosen).additional_constraints
     assert chosen.check("z") is not None
     assert chosen.check("b") is None
     assert Param("f", 0.0, "finite").check(math.inf) is not None

@@ -9,9 +9,9 @@ from pathlib import Path
 import pytest
 from sensor_msgs.msg import JointState
 from teleop_bringup.graph import Graph, load_config, observe, watch
-from teleop_core.contract import CONTROL_QOS
-from teleop_core.node_runtime import encode_joint_state
 from teleop_core.samples import JointSample
+from teleop_core.wire import encode_joint_state
+from teleop_runtime.contract import CONTROL_QOS
 
 pytestmark = pytest.mark.ros
 
@@ -26,7 +26,10 @@ def test_device_holds_times_out_and_drops_bad_commands(tmp_path: Path) -> None:
         "processes:\n  - {name: sim, executable: teleop_sim_node, node: /master/sim}\n"
         "expect: {/master/device/state: [1, 0], /master/device/command: [0, 1]}\n",
         encoding="utf-8")
-    overrides = {"/master/sim": {"rate_hz": RATE_HZ, "command_timeout": TIMEOUT_S}}
+    # The operator never starts (its scenario clock runs from the node's start): this test is
+    # about the device, and a slow start-up on a busy machine must not move it.
+    overrides = {"/master/sim": {"rate_hz": RATE_HZ, "command_timeout": TIMEOUT_S,
+                                 "motion_start": 600.0}}
     with Graph(load_config(config), domain_id=DOMAIN_ID, overrides=overrides,
                run_dir=tmp_path / "logs") as g:
         g.wait_connected(30.0)

@@ -1,24 +1,38 @@
-"""The serialized fast path of the nodes equals contract's conversion + rclpy serialization."""
+"""The wire codec (`teleop_core.wire`) equals the reference messages + rclpy serialization, and
+its array path (numpy chunks) equals its scalar path."""
 
 from __future__ import annotations
 
+import functools
 import math
 
+import numpy as np
 import pytest
 from geometry_msgs.msg import WrenchStamped
-from hypothesis import given
+from hypothesis import given, settings
 from hypothesis import strategies as st
 from rclpy.serialization import deserialize_message, serialize_message
+from ros_messages import from_joint_state, to_joint_state
 from sensor_msgs.msg import JointState
-from teleop_core.contract import from_joint_state, to_joint_state
-from teleop_core.node_runtime import (
+from teleop_core.samples import JointSample
+from teleop_core.wire import (
+    JointArrays,
+    MalformedMessageError,
+    decode_joint_arrays,
     decode_joint_state,
     decode_or_nan,
     decode_wrench,
+    encode_joint_arrays,
     encode_joint_state,
     encode_wrench,
+    encode_wrench_arrays,
+    fields_to_stamp,
+    ns_to_stamp,
+    ns_to_stamps,
+    stamp_fields,
+    stamp_to_ns,
+    stamps_to_ns,
 )
-from teleop_core.samples import JointSample
 
 finite = st.floats(allow_nan=False, allow_infinity=False, width=64)
 values = st.one_of(finite, st.just(math.nan))
@@ -85,3 +99,133 @@ def test_wrench_round_trip() -> None:
     ref.header.stamp.sec, ref.header.stamp.nanosec = 7, 5
     ref.wrench.force.x = 2.0
     assert decode_wrench(serialize_message(ref)) == (7.000000005, 2.0)
+
+
+def test_environment_codec_equals_rclpy() -> None:
+    """rclpy reads our environment bytes as the reference message; we read rclpy's bytes.
+
+    Bytes are compared through deserialization: rclpy leaves its alignment padding
+    uninitialised."""
+    from ros_messages import to_environment_msg
+    from teleop_core.samples import EnvironmentEstimate
+    from teleop_core.wire import decode_environment, encode_environment
+
+    estimate = EnvironmentEstimate(12.5, "spring_damper", {"stiffness": 900.0, "damping": 4.5},
+                                   0.0101, True, {"stiffness": 3.0})
+    message = to_environment_msg(estimate)
+    reference = serialize_message(message)
+    ours = deserialize_message(encode_environment(estimate), JointState)
+    assert (ours.header, ours.name) == (message.header, message.name)
+    assert ours.position.tobytes() == message.position.tobytes()  # NaN sigma included
+    assert (len(ours.velocity), len(ours.effort)) == (0, 0)
+    back = decode_environment(reference)
+    assert back.parameters == estimate.parameters
+    assert (back.stamp, back.contact_position, back.in_contact) == (12.5, 0.0101, True)
+
+
+# --- the array path (numpy chunks for bags) equals the scalar path --------------------------
+
+rows = st.lists(st.tuples(stamps, values, values, values, st.one_of(stamps, st.just(math.nan))),
+                min_size=0, max_size=40)
+
+
+def _arrays(samples: list[tuple[float, float, float, float, float]]) -> JointArrays:
+    columns = np.array(samples, dtype=np.float64).reshape(-1, 5).T
+    return JointArrays(*columns)
+
+
+@settings(deadline=None)
+@given(rows, joints)
+def test_array_encode_equals_scalar_encode_byte_for_byte(
+    samples: list[tuple[float, float, float, float, float]], joint: str
+) -> None:
+    payloads = encode_joint_arrays(_arrays(samples), joint)
+    assert payloads.tolist() == [encode_joint_state(JointSample(*s), joint) for s in samples]
+    assert payloads.count == len(samples)
+    assert [payloads.message(i) for i in range(len(samples))] == payloads.tolist()
+    tail = payloads.part(len(samples) // 2)
+    assert tail.tolist() == payloads.tolist()[len(samples) // 2:]
+
+
+@settings(deadline=None)
+@given(st.lists(st.tuples(stamps, values), max_size=40), joints)
+def test_wrench_array_encode_equals_scalar_encode(
+    samples: list[tuple[float, float]], frame: str
+) -> None:
+    t = np.array([s for s, _ in samples], dtype=np.float64)
+    f = np.array([x for _, x in samples], dtype=np.float64)
+    assert encode_wrench_arrays(t, f, frame).tolist() == [
+        encode_wrench(s, x, frame) for s, x in samples]
+
+
+def _same_rows(got: JointArrays, want: list[JointSample]) -> bool:
+    expected = np.array([tuple(s) for s in want], dtype=np.float64).reshape(-1, 5).T
+    return bool(np.array_equal(np.vstack(got).reshape(5, -1), expected, equal_nan=True))
+
+
+@settings(deadline=None)
+@given(rows, joints, st.integers(min_value=0, max_value=4))
+def test_array_decode_equals_scalar_decode(
+    samples: list[tuple[float, float, float, float, float]], joint: str, foreign: int
+) -> None:
+    """Our bytes, other joints and layouts, rclpy's bytes (uninitialised padding) and big
+    endian messages mixed in one chunk: each row is what decode_joint_state reads."""
+    messages = [encode_joint_state(JointSample(*s), joint) for s in samples]
+    others = [
+        serialize_message(JointState(name=["a", "b"], position=[1.0, 2.0], velocity=[3.0],
+                                     effort=[])),
+        serialize_message(to_joint_state(JointSample(1.5, 0.25, -0.5, 2.0, 1.25), joint)),
+        _big_endian(JointSample(3.0, 0.5, 0.75, -1.0, 2.5), joint),
+        encode_joint_state(JointSample(2.0, 1.0, 2.0, 3.0), joint + "x"),
+    ]
+    for i, other in enumerate(others[:foreign]):
+        messages.insert(min(2 * i, len(messages)), other)
+    assert _same_rows(decode_joint_arrays(messages), [decode_joint_state(m) for m in messages])
+
+
+@functools.cache
+def _big_endian(sample: JointSample, joint: str) -> bytes:
+    """`sample` as a big-endian CDR JointState (as other machines may record it)."""
+    from teleop_core.bag.writer import TYPESTORE
+
+    t = TYPESTORE.types
+    sec, nanosec = divmod(round(sample.stamp * 1e9), 10**9)
+    msg = t["sensor_msgs/msg/JointState"](
+        header=t["std_msgs/msg/Header"](
+            stamp=t["builtin_interfaces/msg/Time"](sec=sec, nanosec=nanosec), frame_id=joint),
+        name=[joint, "echo_stamp"], position=np.array([sample.position, sample.echo_stamp]),
+        velocity=np.array([sample.velocity, 0.0]), effort=np.array([sample.effort, 0.0]))
+    return bytes(TYPESTORE.serialize_cdr(msg, "sensor_msgs/msg/JointState", little_endian=False))
+
+
+def test_big_endian_messages_decode_on_both_paths() -> None:
+    sample = JointSample(3.0, 0.5, 0.75, -1.0, 2.5)
+    data = _big_endian(sample, "slave")
+    assert decode_joint_state(data) == sample
+    assert _same_rows(decode_joint_arrays([data, data]), [sample, sample])
+
+
+def test_array_decode_names_the_first_malformed_message() -> None:
+    good = encode_joint_state(JointSample(1.0, 2.0, 3.0, 4.0), "slave")
+    with pytest.raises(MalformedMessageError, match="JointState") as err:
+        decode_joint_arrays([good, good, good[:30], b""])
+    assert err.value.index == 2
+    with pytest.raises(MalformedMessageError) as err:
+        decode_joint_arrays([b"\x00\x01\x00\x00" + b"\xff" * 20, good])
+    assert err.value.index == 0
+    empty = decode_joint_arrays([])
+    assert all(len(c) == 0 for c in empty)
+
+
+def test_array_stamps_are_the_scalar_stamps() -> None:
+    """`stamps_to_ns` / `ns_to_stamps` round and convert as `stamp_to_ns` / `ns_to_stamp`."""
+    rng = np.random.default_rng(5)
+    seconds = np.concatenate([rng.uniform(0.0, 2.0e9, 500), rng.uniform(0.0, 10.0, 500),
+                              np.arange(500) * 2e-4, [0.0, 0.5e-9, 1.5e-9, 2.5e-9]])
+    ns = stamps_to_ns(seconds)
+    assert ns.tolist() == [stamp_to_ns(s) for s in seconds.tolist()]
+    assert ns_to_stamps(ns).tolist() == [ns_to_stamp(n) for n in ns.tolist()]
+    fields = [stamp_fields(s) for s in seconds.tolist()]
+    assert [fields_to_stamp(*f) for f in fields] == ns_to_stamps(ns).tolist()
+    with pytest.raises(ValueError, match="finite"):
+        stamps_to_ns([0.0, math.nan])

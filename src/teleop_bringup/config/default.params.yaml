@@ -4,7 +4,7 @@
 /**:
   ros__parameters:
     rate_hz: 1000.0
-    stale_timeout: 0.05
+    stale_timeout: 0.04
     seed: 1
 /master/sim:
   ros__parameters:
@@ -14,14 +14,14 @@
     frequency: 0.5
     motion_start: 1.0
     reference_duration: 12.0
-    command_timeout: 0.05
+    command_timeout: 0.04
 /slave/sim:
   ros__parameters:
     role: slave
     material: medium_sponge
     contact_position: 0.01
     contact_start: 0.0
-    command_timeout: 0.05
+    command_timeout: 0.04
 /master/controller:
   ros__parameters:
     mode: bilateral
@@ -29,6 +29,8 @@
     force_feedback: local
     render_point: predicted
     rendering.model: spring_damper_affine
+    bilateral.force_damping: 10.0
+    bilateral.force_gain: 8.0
     rendering.smoothing: 0.05
 /slave/controller:
   ros__parameters:

@@ -7,7 +7,7 @@ metadata as ``ros2 bag record`` stores it (rosbag2 metadata version 9). `play` p
 stored CDR bytes with the recorded QoS at the recorded log-time spacing, scaled by a rate, and
 can publish ``/clock``, loop, skip a start offset, filter and remap topics, and pause.
 
-Each call runs in its own rclpy `Context` with an `EventsExecutor` driven by `spin_once`, so
+Each call runs in its own `teleop_runtime.session.Session` (private context, EventsExecutor), so
 it can run next to other nodes of the same process. Bag problems are `BagError`s, bad
 arguments `ConfigError`s; arguments and the bag's index are checked before any bag is created
 or anything published (a bag damaged behind an intact index can still fail mid-playback).
@@ -32,36 +32,31 @@ from types import TracebackType
 from typing import Any, Literal, Self
 
 import numpy as np
-import rclpy
 from builtin_interfaces.msg import Time
-from rclpy.context import Context
 from rclpy.duration import Duration
-from rclpy.executors import Executor
-from rclpy.experimental.events_executor import EventsExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.publisher import Publisher
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.signals import SignalHandlerOptions
 from rclpy.subscription import Subscription
 from rclpy.topic_or_service_is_hidden import topic_or_service_is_hidden
-from rclpy.utilities import try_shutdown
 from rclpy.validate_full_topic_name import validate_full_topic_name
 from rosbags.interfaces import (
     Qos,
     QosDurability,
     QosHistory,
-    QosLiveliness,
     QosReliability,
-    QosTime,
 )
-from rosbags.rosbag2 import Reader, ReaderError
 from rosgraph_msgs.msg import Clock
 from std_srvs.srv import Trigger
 from teleop_core.bag import BagInfo, BagWriter, bag_info, iter_raw
-from teleop_core.contract import CLOCK_QOS, CONTROL_QOS
+from teleop_core.bag.merge import recorded_qos
 from teleop_core.errors import BagError, ConfigError, TeleopError
 from teleop_core.topics import CLOCK
+from teleop_core.wire import ns_fields, ns_to_stamp, stamp_to_ns
+from teleop_runtime.contract import CLOCK_QOS, CONTROL_QOS
+from teleop_runtime.recording import bag_qos
+from teleop_runtime.session import Session
 
 RECORD_DEPTH = 1000
 """History depth of the recording subscriptions: 1 s of a 1 kHz stream may queue up."""
@@ -88,26 +83,6 @@ def _stderr(line: str) -> None:
 
 
 # --- QoS ---------------------------------------------------------------------------------
-
-
-def _qos_time(duration: Duration) -> QosTime:
-    sec, nsec = divmod(int(duration.nanoseconds), 1_000_000_000)
-    return QosTime(sec, nsec)
-
-
-def bag_qos(profile: QoSProfile) -> Qos:
-    """An offered rclpy QoS (as discovery reports it) -> the rosbags `Qos` stored in a bag."""
-    return Qos(
-        QosHistory(int(profile.history)),
-        int(profile.depth),
-        QosReliability(int(profile.reliability)),
-        QosDurability(int(profile.durability)),
-        _qos_time(profile.deadline),
-        _qos_time(profile.lifespan),
-        QosLiveliness(int(profile.liveliness)),
-        _qos_time(profile.liveliness_lease_duration),
-        bool(profile.avoid_ros_namespace_conventions),
-    )
 
 
 def recording_qos(offers: Sequence[QoSProfile]) -> QoSProfile:
@@ -153,27 +128,6 @@ def playback_qos(offers: Sequence[Qos]) -> QoSProfile:
 
 def _policy_names(profile: QoSProfile) -> str:
     return f"{profile.reliability.name.lower()}, {profile.durability.name.lower()}"
-
-
-_QOS_READ_FAILURES = (ReaderError, OSError, ValueError, KeyError, TypeError, AttributeError)
-
-
-def recorded_qos(path: Path | str) -> dict[str, list[Qos]]:
-    """Topic -> offered QoS profiles stored in the bag (metadata.yaml or MCAP channel
-    metadata); empty when the bag stores none or cannot be opened by rosbags."""
-    try:
-        reader = Reader(Path(path))
-        reader.open()
-    except _QOS_READ_FAILURES:
-        return {}
-    try:
-        found: dict[str, list[Qos]] = {}
-        for conn in reader.connections:
-            profiles = getattr(conn.ext, "offered_qos_profiles", None) or []
-            found.setdefault(conn.topic, []).extend(profiles)
-        return found
-    finally:
-        reader.close()
 
 
 # --- names and types ---------------------------------------------------------------------
@@ -224,28 +178,19 @@ def _check_domain(domain_id: int | None) -> None:
 @contextmanager
 def _ros(
     name: str, domain_id: int | None, *, sim_time: bool = False
-) -> Iterator[tuple[Node, Executor]]:
-    """A node in a private context with an EventsExecutor; everything is torn down after."""
-    context = Context()
-    rclpy.init(context=context, domain_id=domain_id, signal_handler_options=SignalHandlerOptions.NO)
-    try:
+) -> Iterator[tuple[Node, Session]]:
+    """A node in its own `Session` (private context, EventsExecutor, bounded teardown)."""
+    with Session(name, domain_id=domain_id) as session:
         node = Node(
             name,
-            context=context,
+            context=session.context,
             enable_rosout=False,
             start_parameter_services=False,
             use_global_arguments=False,
             parameter_overrides=[Parameter("use_sim_time", value=sim_time)],
         )
-        executor = EventsExecutor(context=context)
-        executor.add_node(node)
-        try:
-            yield node, executor
-        finally:
-            executor.shutdown()
-            node.destroy_node()
-    finally:
-        try_shutdown(context=context)
+        session.add(node)
+        yield node, session
 
 
 # --- recording ---------------------------------------------------------------------------
@@ -403,7 +348,7 @@ def record(
     stop = stop if stop is not None else threading.Event()
     with BagWriter(out, overwrite=overwrite) as bag, _ros(
         "teleop_bag_recorder", domain_id, sim_time=use_sim_time
-    ) as (node, executor):
+    ) as (node, session):
         recording = _Recording(node, bag, wanted, log)
         start = time.monotonic()
         end = math.inf if duration is None else start + duration
@@ -415,7 +360,7 @@ def record(
             if now >= next_discovery:
                 recording.discover()
                 next_discovery = now + DISCOVERY_PERIOD_S
-            executor.spin_once(timeout_sec=max(0.0, min(_SPIN_S, next_discovery - now, end - now)))
+            session.spin_once(max(0.0, min(_SPIN_S, next_discovery - now, end - now)))
         recording.summary.elapsed_s = time.monotonic() - start
     if wanted is not None:
         for topic in sorted(wanted - recording.summary.counts.keys()):
@@ -552,13 +497,13 @@ class Schedule:
 
     def due(self, log_ns: int) -> float:
         """Monotonic time (s) at which the message logged at `log_ns` is to be sent."""
-        return self.origin + (log_ns - self.begin_ns) * 1e-9 / self.rate
+        return self.origin + ns_to_stamp(log_ns - self.begin_ns) / self.rate
 
     def bag_time_ns(self, now: float) -> int:
         """The bag's log time (ns) at monotonic time `now`: frozen while paused, never
         before the begin time (that is the time shown while waiting for the origin)."""
         at = now if self._paused_at is None else self._paused_at
-        return self.begin_ns + max(round((at - self.origin) * self.rate * 1e9), 0)
+        return self.begin_ns + max(stamp_to_ns((at - self.origin) * self.rate), 0)
 
     def pause(self, now: float) -> bool:
         """Freeze at `now`; False if already paused."""
@@ -584,7 +529,7 @@ class Schedule:
         late = now - self.due(log_ns)
         previous = self._last.get(topic)
         if previous is not None:
-            period = (log_ns - previous) * 1e-9 / self.rate
+            period = ns_to_stamp(log_ns - previous) / self.rate
             if late > period:
                 self.origin += late - period
                 self.reanchors += 1
@@ -666,12 +611,12 @@ class _Player:
     """The player node's state: schedule, outputs, /clock and the pause services."""
 
     def __init__(
-        self, node: Node, executor: Executor, schedule: Schedule, clock_hz: float | None,
+        self, node: Node, session: Session, schedule: Schedule, clock_hz: float | None,
         end_ns: int, stop: threading.Event,
     ) -> None:
         self.node = node
         self.end_ns = end_ns
-        self.executor = executor
+        self.session = session
         self.schedule = schedule
         self.stop = stop
         self._clock_pub = None if clock_hz is None else node.create_publisher(
@@ -698,7 +643,7 @@ class _Player:
             return math.inf
         if now >= self._next_clock:
             bag_ns = min(self.schedule.bag_time_ns(now), self.end_ns)
-            sec, nsec = divmod(bag_ns, 1_000_000_000)
+            sec, nsec = ns_fields(bag_ns)
             self._clock_pub.publish(Clock(clock=Time(sec=sec, nanosec=nsec)))
             self._next_clock = max(self._next_clock + self._clock_period, now)
         return self._next_clock
@@ -712,7 +657,7 @@ class _Player:
             if now >= due:
                 return True
             wait = min(due, next_clock) - now
-            self.executor.spin_once(timeout_sec=max(0.0, min(wait, _SPIN_S)))
+            self.session.spin_once(max(0.0, min(wait, _SPIN_S)))
         return False
 
 
@@ -803,7 +748,7 @@ def play(
     info = bag_info(path)
     if info.message_count == 0:
         raise BagError(f"bag {path} holds no messages")
-    begin_ns = info.start_ns + round(start_offset * 1e9)
+    begin_ns = info.start_ns + stamp_to_ns(start_offset)
     if begin_ns > info.end_ns:
         raise ConfigError(
             f"--start-offset {start_offset:g} s is beyond the bag's {info.duration_s:.3f} s"
@@ -813,13 +758,13 @@ def play(
     summary = PlaySummary(path, skipped=skipped)
     stop = stop if stop is not None else threading.Event()
     lateness = LatenessHistogram()
-    with _ros(node_name, domain_id) as (node, executor):
+    with _ros(node_name, domain_id) as (node, session):
         outputs = {
             topic: _Output(node.create_publisher(cls, out, qos), out)
             for topic, (out, cls, qos) in plan.items()
         }
         summary.counts = {o.name: 0 for o in outputs.values()}
-        player = _Player(node, executor, schedule, clock_hz, info.end_ns, stop)
+        player = _Player(node, session, schedule, clock_hz, info.end_ns, stop)
         pending = _opened(path, plan.keys(), begin_ns)
         started = time.monotonic()
         schedule.restart(started + delay)

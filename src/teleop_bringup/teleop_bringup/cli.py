@@ -13,7 +13,7 @@ import importlib
 import sys
 from collections.abc import Sequence
 
-from teleop_core.errors import TeleopError
+from teleop_core.errors import StopRequested, TeleopError
 
 COMMANDS = {
     "experiment": "run a thesis scenario offline, in closed loop, faster than real time",
@@ -47,6 +47,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     try:
         status: int = args.run(args)
+    except StopRequested:
+        print(f"teleop {args.command}: interrupted", file=sys.stderr)
+        return 130
     except TeleopError as exc:
         print(f"teleop {args.command}: error: {exc}", file=sys.stderr)
         return EXIT_USAGE

@@ -31,10 +31,11 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from teleop_core.bag.fast_joint_state import JointArrays, iter_joint_arrays
+from teleop_core.bag.decode import iter_joint_arrays
 from teleop_core.errors import ConfigError
 from teleop_core.estimation.rls import make_estimator
 from teleop_core.samples import JointSample
+from teleop_core.wire import JointArrays
 
 from teleop_bringup.dataset import read_manifest
 from teleop_bringup.estimate import CONTACT_POSITION, EstimateConfig, estimate_samples

@@ -33,11 +33,11 @@ from pathlib import Path
 from typing import Any, NamedTuple
 
 import numpy as np
-from teleop_core.bag.fast_joint_state import joint_state_cdr, wrench_stamped_cdr
-from teleop_core.bag.writer import JOINT_STATE, WRENCH_STAMPED, BagWriter, stamp_to_ns
+from teleop_core.bag.writer import JOINT_STATE, WRENCH_STAMPED, BagWriter
 from teleop_core.device import LM2070, THESIS_FORCE_LIMIT_N, DeviceParameters
 from teleop_core.errors import ConfigError
 from teleop_core.site import ObserverConfig, device_observers
+from teleop_core.wire import JointArrays, encode_joint_arrays, encode_wrench_arrays, stamps_to_ns
 from teleop_sim.environments import MATERIALS, MaterialPreset, material
 from teleop_sim.operators import RandomReference, Reference, RepeatedSteps, Sinusoid
 from teleop_sim.plant import LinearMotor
@@ -281,17 +281,33 @@ def write_bag(
     with BagWriter(path, overwrite=overwrite) as bag:
         bag.add_topic(topics.SLAVE_STATE, JOINT_STATE, "control")
         bag.add_topic(topics.SLAVE_SIM_ENVIRONMENT_FORCE, WRENCH_STAMPED, "event")
-        write = bag.write_raw
+        block: list[SiteSample] = []
         for k, s in enumerate(simulate(experiment, rng)):
             if k % stride:
                 continue
-            ns = stamp_to_ns(s.stamp)
-            write(topics.SLAVE_STATE, ns,
-                  joint_state_cdr(ns, SLAVE_JOINT, s.position, s.velocity, s.force))
-            write(topics.SLAVE_SIM_ENVIRONMENT_FORCE, ns,
-                  wrench_stamped_cdr(ns, "", s.environment_force))
-            written += 1
+            block.append(s)
+            if len(block) == _BAG_BLOCK:
+                written += _write_block(bag, block)
+                block = []
+        written += _write_block(bag, block)
     return written
+
+
+_BAG_BLOCK = 8192
+"""Samples per chunk written to the bag (the codec's array path)."""
+
+
+def _write_block(bag: BagWriter, block: list[SiteSample]) -> int:
+    """Write `block` as interleaved `/slave/state` and ground-truth messages; its length."""
+    if not block:
+        return 0
+    t, q, v, f, f_env = np.array(block, dtype=np.float64).T
+    state = JointArrays(t, q, v, f, np.full(len(t), math.nan))
+    bag.write_interleaved(stamps_to_ns(t), [
+        (topics.SLAVE_STATE, encode_joint_arrays(state, SLAVE_JOINT)),
+        (topics.SLAVE_SIM_ENVIRONMENT_FORCE, encode_wrench_arrays(t, f_env)),
+    ])
+    return len(block)
 
 
 def saturation_depth(preset: MaterialPreset) -> float:

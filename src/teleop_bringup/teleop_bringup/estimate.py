@@ -1,7 +1,7 @@
 """Offline environment estimation over a bag (`teleop estimate`), in constant memory.
 
 `/slave/state` (JointState: q m, q̇ m/s, effort = RFOB force f̂ N, DESIGN's sign) is streamed in
-chunks (`fast_joint_state.iter_joint_arrays`) through one `EnvironmentEstimator`. Per fed row
+chunks (`teleop_core.bag.decode.iter_joint_arrays`) through one `EnvironmentEstimator`. Per fed row
 (in contact, after settling) the a-priori reconstruction ŷ = φᵀθ̂ (θ̂ before the row: the model
 as the master would render it) is compared with y = f̂, and the row enters running Gram sums
 ΦᵀΦ, ΦᵀY, YᵀY, from which the batch least-squares optimum over the same rows, min‖Y − Φθ‖, is
@@ -24,12 +24,13 @@ from typing import Any
 
 import numpy as np
 import numpy.typing as npt
-from teleop_core.bag.fast_joint_state import JointArrays, iter_joint_arrays
+from teleop_core.bag.decode import iter_joint_arrays
 from teleop_core.errors import BagError, ConfigError
 from teleop_core.estimation.detection import DEFAULT_THRESHOLD_N
 from teleop_core.estimation.estimator import EnvironmentEstimator, make_environment_estimator
 from teleop_core.estimation.rls import SlidingWindowLS
 from teleop_core.samples import JointSample
+from teleop_core.wire import JointArrays
 
 from teleop_core import topics
 

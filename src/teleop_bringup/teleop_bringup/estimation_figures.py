@@ -14,10 +14,6 @@ import csv
 import json
 from pathlib import Path
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt
 import numpy as np
 
 from teleop_bringup.estimate import CONVERGENCE_BAND, EstimateResult
@@ -39,6 +35,12 @@ def _title(result: EstimateResult) -> str:
 
 def force_figure(result: EstimateResult, path: Path) -> Path:
     """Measured vs predicted force and their difference over time."""
+    # matplotlib (most of a second to import) is loaded by the first figure drawn, not with the
+    # module, so that runs which draw nothing never import it.
+    import matplotlib  # noqa: PLC0415 - deferred until a figure is drawn (see above)
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt  # noqa: PLC0415 - deferred until a figure is drawn
     tr = result.trace
     t = np.asarray(tr.stamp)
     measured, predicted = np.asarray(tr.measured), np.asarray(tr.predicted)
@@ -65,6 +67,10 @@ def force_figure(result: EstimateResult, path: Path) -> Path:
 
 def parameters_figure(result: EstimateResult, path: Path) -> Path:
     """θ̂ and q_e over time with the final value and the ±10 % convergence band."""
+    import matplotlib  # noqa: PLC0415 - deferred until a figure is drawn (see force_figure)
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt  # noqa: PLC0415 - deferred until a figure is drawn
     tr = result.trace
     t = np.asarray(tr.stamp)
     names = tr.names

@@ -1,41 +1,23 @@
-"""Launch-free harness of the live node graph: every node its own process, one context manager.
+"""Launch-free harness of the live node graph: its processes, one context manager.
 
-A *graph config* (``config/<name>.yaml``) lists the processes (console script and node name),
-the ROS 2 params files they all get, the nodes whose scenario clock (`epoch`) is started once
-the graph is connected, the topology that counts as connected, and the time mode::
+`Graph` starts the processes of a graph config (`teleop_bringup.graph_config`: single nodes by
+their console script, composed sites through `teleop_container`) with the graph's DDS
+environment (`teleop_bringup.processes`), waits for the topology from a probe node, sets the
+common `epoch`, watches the processes while it spins the probe, and stops everything. A
+process that exits on its own is a `NodeFailedError` naming it, with its last stderr lines.
 
-    description: one line
-    extends: default            # optional: inherit everything, params are appended
-    time: real                  # real | sim (every process gets use_sim_time)
-    params: [default.params.yaml]
-    processes:                  # nice (optional, 0-19): lower priority, e.g. the estimator
-      - {name: master_sim, executable: teleop_sim_node, node: /master/sim, priority: 30}
-      - {name: drive, executable: teleop_emulated_drive, node: /sim, args: [--operator]}
-    start: [/master/sim]
-    realtime: true              # SCHED_FIFO at each process's `priority`, where permitted
-    expect: {/master/device/state: [1, 1]}   # topic: [publishers, subscribers] at least
-    record: [/master/device/state]           # what --record records (default: everything)
-
-`Graph` starts the processes in their own session with the chosen ROS_DOMAIN_ID,
-ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST and the Fast DDS profile `FASTDDS_PROFILE` (and
-PR_SET_PDEATHSIG, so no process outlives the harness; SCHED_FIFO where the config asks and the
-user may), waits for the topology from a probe node, sets the common `epoch`, watches the
-processes while it spins the probe, and stops everything with SIGINT, then SIGTERM, then SIGKILL
-(after asking for the Python stacks of what still runs: `STACK_DUMP_SIGNAL`). A process that
-exits on its own is a `NodeFailedError` naming it, with its last stderr lines. docs/nodes.md
-describes the graph, its time modes and its measured timing.
+Recording (`record=`): by default every process records what its own nodes publish
+(`teleop_runtime.recording`, the composed recorder: every sample, log time = publish time)
+and the harness merges the parts into the one bag when it stops; `recorder="process"` runs
+`teleop bag record` as a separate subscriber process instead. docs/nodes.md describes the
+graph, its time modes and its measured timing.
 """
 
 from __future__ import annotations
 
-import ctypes
-import math
 import os
-import resource
 import shutil
 import signal
-import subprocess
-import sys
 import tempfile
 import threading
 import time
@@ -52,30 +34,44 @@ from geometry_msgs.msg import WrenchStamped
 from rcl_interfaces.msg import SetParametersResult
 from rcl_interfaces.srv import SetParameters
 from rclpy.client import Client
-from rclpy.context import Context
-from rclpy.executors import Executor
-from rclpy.experimental.events_executor import EventsExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.signals import SignalHandlerOptions
-from rclpy.utilities import try_shutdown
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
-from teleop_core.contract import CONTROL_QOS, ENVIRONMENT_QOS, EVENT_QOS, from_environment_msg
-from teleop_core.errors import ConfigError, TeleopError
-from teleop_core.node_runtime import (
-    DIAGNOSTICS_TOPIC,
-    STACK_DUMP_SIGNAL,
-    decode_joint_state,
-    decode_wrench,
-)
+from teleop_core.bag.merge import merge_bags
+from teleop_core.errors import ConfigError, StopRequested, TeleopError
 from teleop_core.samples import EnvironmentEstimate, JointSample
+from teleop_core.wire import decode_environment, decode_joint_state, decode_wrench, ns_to_stamp
+from teleop_runtime.contract import CONTROL_QOS, ENVIRONMENT_QOS, EVENT_QOS
+from teleop_runtime.diagnostics import DIAGNOSTICS_TOPIC
+from teleop_runtime.session import RECORD_VARIABLE, Session
 
 from teleop_bringup.bag_tools import record_command
+from teleop_bringup.graph_config import (
+    GraphConfig,
+    Layout,
+    NodeSpec,
+    ProcessSpec,
+    list_configs,
+    load_config,
+)
+from teleop_bringup.processes import (
+    DEFAULT_DOMAIN_ID,
+    FASTDDS_PROFILE,
+    PROFILE_VARIABLE,
+    SIGINT_TIMEOUT_S,
+    ManagedProcess,
+    NodeFailedError,
+    default_domain_id,
+    executable_path,
+    graph_environment,
+    realtime_permitted,
+    stop_processes,
+)
 from teleop_core import topics
 
-DEFAULT_DOMAIN_ID = 42
-"""ROS_DOMAIN_ID of the graph when neither the caller nor the environment chooses one."""
+CONTAINER = "teleop_container"
+"""The console script that hosts a composed process (`teleop_runtime.container`)."""
 PENDING_EPOCH = 1.0e12
 """`epoch` the start nodes are launched with: a time far ahead, so their scenario waits."""
 START_DELAY_S = 0.2
@@ -85,379 +81,10 @@ RECORDER_NAME = "teleop_bag_recorder"
 """Node name of `teleop bag record` (teleop_bringup.bag_tools). The recorder runs with normal
 scheduling: under SCHED_FIFO it would push the real-time share past the kernel's throttling
 limit (95 %) and stall the whole chain."""
-STDERR_TAIL = 15
-"""Lines of a failed process's stderr quoted in the report."""
-SIGINT_TIMEOUT_S = 5.0
-SIGTERM_TIMEOUT_S = 3.0
-STACK_DUMP_WAIT_S = 0.3
-"""Time a hanging process gets to write its stacks (STACK_DUMP_SIGNAL) before SIGKILL (s)."""
 POLL_S = 0.02
 """Longest probe spin between two process checks (s)."""
-_PR_SET_PDEATHSIG = 1
-_prctl = ctypes.CDLL(None, use_errno=True).prctl
-"""Resolved here, so that the child between fork and exec only makes the system call."""
-
-
-def config_dirs() -> list[Path]:
-    """Where named configs are looked for: the source tree, then the installed share dir."""
-    here = Path(__file__).resolve().parent.parent / "config"
-    share = Path(sys.prefix) / "share" / "teleop_bringup" / "config"
-    return [d for d in (here, share) if d.is_dir()]
-
-
-def list_configs() -> list[str]:
-    """Names of the graph configs found (files with a `processes` list or an `extends`)."""
-    names: set[str] = set()
-    for d in config_dirs():
-        for path in d.glob("*.yaml"):
-            if path.name.endswith(".params.yaml"):
-                continue
-            names.add(path.stem)
-    return sorted(names)
-
-
-@dataclass(frozen=True)
-class ProcessSpec:
-    """One process of the graph: a console script running one node."""
-
-    name: str
-    executable: str
-    node: str
-    """Fully qualified node name, e.g. /master/sim (sets __ns and __node)."""
-    params: tuple[Path, ...] = ()
-    """Params files of this process only (after the graph's)."""
-    nice: int = 0
-    """Scheduling niceness added to the process (0: as the harness; > 0: yields the CPU to
-    the real-time chain, e.g. for the estimator, whose output is decimated)."""
-    priority: int = 0
-    """SCHED_FIFO priority (1-99) when the graph runs real-time scheduling; 0: normal."""
-    args: tuple[str, ...] = ()
-    """Program arguments before `--ros-args` (e.g. the options of `teleop_emulated_drive`)."""
-
-    @property
-    def namespace(self) -> str:
-        """The node's namespace."""
-        return self.node.rsplit("/", 1)[0] or "/"
-
-    @property
-    def basename(self) -> str:
-        """The node's name without namespace."""
-        return self.node.rsplit("/", 1)[1]
-
-
-@dataclass(frozen=True)
-class GraphConfig:
-    """A parsed graph config (see the module docstring)."""
-
-    name: str
-    path: Path
-    description: str
-    time: Literal["real", "sim"]
-    params: tuple[Path, ...]
-    processes: tuple[ProcessSpec, ...]
-    start: tuple[str, ...]
-    expect: Mapping[str, tuple[int, int]]
-    record: tuple[str, ...] | None
-    realtime: bool = False
-    """Run the processes with a `priority` under SCHED_FIFO, where permitted."""
-
-    def process(self, name: str) -> ProcessSpec:
-        """The process called `name` (ConfigError listing the names)."""
-        for p in self.processes:
-            if p.name == name:
-                return p
-        raise ConfigError(
-            f"config {self.name}: no process {name!r}; "
-            f"processes: {', '.join(p.name for p in self.processes)}")
-
-
-def _resolve_config_path(name_or_file: str | Path) -> Path:
-    candidate = Path(name_or_file)
-    if candidate.suffix in (".yaml", ".yml") or candidate.exists():
-        if not candidate.is_file():
-            raise ConfigError(f"graph config {candidate}: no such file")
-        return candidate.resolve()
-    for d in config_dirs():
-        path = d / f"{name_or_file}.yaml"
-        if path.is_file():
-            return path
-    raise ConfigError(
-        f"unknown graph config {str(name_or_file)!r}; known: {', '.join(list_configs())}")
-
-
-def _load_yaml(path: Path) -> dict[str, Any]:
-    try:
-        data = yaml.safe_load(path.read_text(encoding="utf-8"))
-    except (OSError, yaml.YAMLError) as exc:
-        raise ConfigError(f"graph config {path}: cannot read: {exc}") from None
-    if not isinstance(data, dict):
-        raise ConfigError(f"graph config {path}: expected a mapping at the top level")
-    return data
-
-
-def _strings(path: Path, data: Mapping[str, Any], key: str) -> list[str]:
-    value = data.get(key, [])
-    if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
-        raise ConfigError(f"graph config {path}: {key} must be a list of strings")
-    return list(value)
-
-
-def _params_file(path: Path, name: str) -> Path:
-    file = (path.parent / name).resolve()
-    if not file.is_file():
-        raise ConfigError(f"graph config {path}: params file {name} not found")
-    return file
-
-
-_KEYS = {"description", "extends", "time", "params", "processes", "start", "expect", "record",
-         "realtime"}
-
-
-def load_config(name_or_file: str | Path, _seen: tuple[Path, ...] = ()) -> GraphConfig:
-    """A graph config by name (config/<name>.yaml) or path; ConfigError says what is wrong."""
-    path = _resolve_config_path(name_or_file)
-    if path in _seen:
-        raise ConfigError(f"graph config {path}: `extends` loops")
-    data = _load_yaml(path)
-    unknown = set(data) - _KEYS
-    if unknown:
-        raise ConfigError(f"graph config {path}: unknown keys {', '.join(sorted(unknown))}")
-    base = load_config(str(data["extends"]), (*_seen, path)) if "extends" in data else None
-    params = tuple(_params_file(path, n) for n in _strings(path, data, "params"))
-    processes: tuple[ProcessSpec, ...] = base.processes if base else ()
-    if "processes" in data:
-        raw = data["processes"]
-        if not isinstance(raw, list):
-            raise ConfigError(f"graph config {path}: processes must be a list")
-        specs = []
-        for entry in raw:
-            if not isinstance(entry, dict) or not {"name", "executable", "node"} <= set(entry):
-                raise ConfigError(
-                    f"graph config {path}: each process needs name, executable and node")
-            nice, priority = entry.get("nice", 0), entry.get("priority", 0)
-            if not (isinstance(nice, int) and 0 <= nice <= 19):
-                raise ConfigError(f"graph config {path}: nice must be an integer in [0, 19]")
-            if not (isinstance(priority, int) and 0 <= priority <= 99):
-                raise ConfigError(f"graph config {path}: priority must be an integer in "
-                                  "[0, 99]")
-            node = str(entry["node"])
-            args = entry.get("args", [])
-            if not (isinstance(args, list) and all(isinstance(a, str) for a in args)):
-                raise ConfigError(f"graph config {path}: args of {node} must be a list of "
-                                  "strings")
-            if not node.startswith("/") or node.endswith("/"):
-                raise ConfigError(f"graph config {path}: node {node!r} must be /ns/name")
-            specs.append(ProcessSpec(
-                str(entry["name"]), str(entry["executable"]), node,
-                tuple(_params_file(path, n) for n in _strings(path, entry, "params")), nice,
-                priority, tuple(args)))
-        processes = tuple(specs)
-    names = [p.name for p in processes]
-    if not processes or len(set(names)) != len(names):
-        raise ConfigError(f"graph config {path}: needs processes with distinct names")
-    time_mode = data.get("time", base.time if base else "real")
-    if time_mode not in ("real", "sim"):
-        raise ConfigError(f"graph config {path}: time must be real or sim, got {time_mode!r}")
-    expect: dict[str, tuple[int, int]] = dict(base.expect) if base else {}
-    for topic, counts in (data.get("expect") or {}).items():
-        if not (isinstance(counts, list) and len(counts) == 2
-                and all(isinstance(c, int) and c >= 0 for c in counts)):
-            raise ConfigError(
-                f"graph config {path}: expect {topic}: needs [publishers, subscribers]")
-        expect[str(topic)] = (counts[0], counts[1])
-    nodes = {p.node for p in processes}
-    start = tuple(_strings(path, data, "start")) if "start" in data else (
-        base.start if base else ())
-    if set(start) - nodes:
-        raise ConfigError(f"graph config {path}: start names unknown nodes "
-                          f"{', '.join(sorted(set(start) - nodes))}")
-    record = (tuple(_strings(path, data, "record")) if "record" in data
-              else base.record if base else None)
-    realtime = data.get("realtime", base.realtime if base else False)
-    if not isinstance(realtime, bool):
-        raise ConfigError(f"graph config {path}: realtime must be true or false")
-    return GraphConfig(
-        name=path.stem,
-        path=path,
-        description=str(data.get("description", base.description if base else "")),
-        time=time_mode,
-        params=(*(base.params if base else ()), *params),
-        processes=processes,
-        start=start,
-        expect=expect,
-        record=record,
-        realtime=realtime,
-    )
-
-
-class NodeFailedError(TeleopError):
-    """A process of the graph exited while it should have been running."""
-
-
-def realtime_permitted(priority: int) -> bool:
-    """Whether this user may run processes under SCHED_FIFO at `priority` (root, or an
-    RLIMIT_RTPRIO that allows it, e.g. from /etc/security/limits.conf)."""
-    soft, _ = resource.getrlimit(resource.RLIMIT_RTPRIO)
-    return os.geteuid() == 0 or soft == resource.RLIM_INFINITY or soft >= priority
-
-
-def _child_setup(nice: int, priority: int) -> Callable[[], None]:
-    """What runs in the child before exec: lower its priority by `nice` or put it under
-    SCHED_FIFO at `priority`, and get SIGKILL when the harness dies, whatever way it dies."""
-    param = os.sched_param(priority)
-
-    def setup() -> None:
-        if nice:
-            os.nice(nice)
-        if priority:
-            os.sched_setscheduler(0, os.SCHED_FIFO, param)
-        _prctl(_PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
-
-    return setup
-
-
-def _executable(name: str) -> str:
-    local = Path(sys.executable).parent / name
-    if local.is_file():
-        return str(local)
-    found = shutil.which(name)
-    if found is None:
-        raise ConfigError(f"executable {name!r} not found (run scripts/bootstrap.sh)")
-    return found
-
-
-class ManagedProcess:
-    """One child process with its logs; stop escalates SIGINT → SIGTERM → SIGKILL."""
-
-    def __init__(
-        self, name: str, argv: Sequence[str], env: Mapping[str, str], logs: Path,
-        nice: int = 0, priority: int = 0,
-    ) -> None:
-        self.name = name
-        self.nice = nice
-        self.priority = priority
-        self.argv = list(argv)
-        self.env = dict(env)
-        self.stdout_path = logs / f"{name}.stdout"
-        self.stderr_path = logs / f"{name}.stderr"
-        self.popen: subprocess.Popen[bytes] | None = None
-        self.stopping = False
-        self.escalated = ""
-
-    def start(self) -> None:
-        """Spawn the process in its own session (it dies with the harness)."""
-        with self.stdout_path.open("ab") as out, self.stderr_path.open("ab") as err:
-            self.popen = subprocess.Popen(
-                self.argv, env=self.env, stdout=out, stderr=err, stdin=subprocess.DEVNULL,
-                # Only nice, sched_setscheduler and prctl run in the child before exec (no locks).
-                start_new_session=True, preexec_fn=_child_setup(self.nice, self.priority),  # noqa: PLW1509
-            )
-        self.stopping = False
-        self.escalated = ""
-
-    @property
-    def pid(self) -> int | None:
-        """Process id while started."""
-        return self.popen.pid if self.popen is not None else None
-
-    def poll(self) -> int | None:
-        """Exit status, or None while running (or never started)."""
-        return self.popen.poll() if self.popen is not None else None
-
-    def running(self) -> bool:
-        """True while the process is alive."""
-        return self.popen is not None and self.popen.poll() is None
-
-    def signal(self, sig: int) -> None:
-        """Send `sig` if running."""
-        if self.running():
-            assert self.popen is not None
-            self.popen.send_signal(sig)
-
-    def stderr_tail(self, lines: int = STDERR_TAIL) -> str:
-        """The last lines of the process's stderr."""
-        try:
-            text = self.stderr_path.read_text(encoding="utf-8", errors="replace")
-        except OSError:
-            return ""
-        return "\n".join(text.rstrip().splitlines()[-lines:])
-
-
-def stop_processes(processes: Sequence[ManagedProcess]) -> None:
-    """SIGINT all, wait; SIGTERM the rest, wait; SIGKILL the rest. Always reaps every child."""
-    live = [p for p in processes if p.running()]
-    for p in live:
-        p.stopping = True
-    for sig, timeout, label in ((signal.SIGINT, SIGINT_TIMEOUT_S, ""),
-                                (signal.SIGTERM, SIGTERM_TIMEOUT_S, "SIGTERM"),
-                                (signal.SIGKILL, math.inf, "SIGKILL")):
-        live = [p for p in live if p.running()]
-        if not live:
-            break
-        if sig == signal.SIGKILL:  # first the stacks of what hangs, into its stderr log
-            for p in live:
-                p.signal(STACK_DUMP_SIGNAL)
-            time.sleep(STACK_DUMP_WAIT_S)
-        for p in live:
-            if label:
-                p.escalated = label
-            p.signal(sig)
-        deadline = time.monotonic() + timeout
-        while any(p.running() for p in live) and time.monotonic() < deadline:
-            time.sleep(0.01)
-    for p in processes:
-        if p.popen is not None:
-            p.popen.wait()
-
-
-FASTDDS_PROFILE = """<?xml version="1.0" encoding="UTF-8" ?>
-<profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
-  <transport_descriptors>
-    <transport_descriptor>
-      <transport_id>teleop_shm</transport_id>
-      <type>SHM</type>
-      <healthy_check_timeout_ms>50</healthy_check_timeout_ms>
-    </transport_descriptor>
-    <transport_descriptor>
-      <transport_id>teleop_udp</transport_id>
-      <type>UDPv4</type>
-    </transport_descriptor>
-  </transport_descriptors>
-  <participant profile_name="teleop_graph" is_default_profile="true">
-    <rtps>
-      <userTransports>
-        <transport_id>teleop_shm</transport_id>
-        <transport_id>teleop_udp</transport_id>
-      </userTransports>
-      <useBuiltinTransports>false</useBuiltinTransports>
-    </rtps>
-  </participant>
-</profiles>
-"""
-"""Fast DDS participant profile of the graph: the builtin transports (shared memory, UDP),
-with the shared-memory port health check cut from 1 s to 50 ms. When a process dies with a
-full port (SIGKILL), the writers to it otherwise block for that health check, which stalls a
-1 kHz controller for a second (docs/nodes.md). Not used when the caller chose a profile."""
-PROFILE_VARIABLE = "FASTRTPS_DEFAULT_PROFILES_FILE"
-
-
-def _env(domain_id: int, profile: Path | None) -> dict[str, str]:
-    env = dict(os.environ)
-    env["ROS_DOMAIN_ID"] = str(domain_id)
-    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    env["PYTHONUNBUFFERED"] = "1"
-    if profile is not None:
-        env[PROFILE_VARIABLE] = str(profile)
-    return env
-
-
-def default_domain_id() -> int:
-    """ROS_DOMAIN_ID from the environment, else the project default."""
-    text = os.environ.get("ROS_DOMAIN_ID", "")
-    try:
-        return int(text) if text else DEFAULT_DOMAIN_ID
-    except ValueError:
-        raise ConfigError(f"ROS_DOMAIN_ID={text!r} is not an integer") from None
+RecorderKind = Literal["composed", "process"]
+"""Who records: every process its own publications (merged at the end), or a subscriber."""
 
 
 Overrides = Mapping[str, Mapping[str, Any]]
@@ -470,19 +97,6 @@ class GraphResult:
 
     status: dict[str, int | None] = field(default_factory=dict)
     escalated: dict[str, str] = field(default_factory=dict)
-
-
-def stop_on_signals() -> threading.Event:
-    """An event set by SIGINT or SIGTERM, which then no longer raise or kill (pass it to
-    `Graph(stop=…)`, which ends its spin with KeyboardInterrupt once it is set)."""
-    stop = threading.Event()
-
-    def handler(signum: int, frame: object) -> None:
-        stop.set()
-
-    signal.signal(signal.SIGINT, handler)
-    signal.signal(signal.SIGTERM, handler)
-    return stop
 
 
 class Graph:
@@ -499,14 +113,19 @@ class Graph:
         record_topics: Sequence[str] | None = None,
         realtime: bool | None = None,
         stop: threading.Event | None = None,
+        layout: Layout = "composed",
+        recorder: RecorderKind = "composed",
     ) -> None:
         self.config = config
         self.stop_requested = stop
-        """Set (e.g. by `stop_on_signals`) to end the current spin with KeyboardInterrupt."""
+        """Set (e.g. by `teleop_runtime.session.stop_on_signals`) to end the current spin
+        with `StopRequested`."""
         self.domain_id = default_domain_id() if domain_id is None else domain_id
         if not 0 <= self.domain_id <= 232:
             raise ConfigError(f"ROS domain id {self.domain_id} must be in [0, 232]")
-        nodes = {p.node for p in config.processes}
+        config = config.with_layout(layout)
+        self.config = config
+        nodes = {n.node for n in config.nodes}
         unknown = set(overrides or {}) - nodes
         if unknown:
             raise ConfigError(f"overrides name unknown nodes {', '.join(sorted(unknown))}; "
@@ -518,11 +137,16 @@ class Graph:
         self.run_dir.mkdir(parents=True, exist_ok=True)
         self.record = record
         self.record_topics = record_topics if record_topics is not None else config.record
+        if recorder not in ("composed", "process"):
+            raise ConfigError(f"recorder must be composed or process, got {recorder!r}")
+        self.recorder: RecorderKind = recorder
+        self.recorded: dict[str, int] = {}
+        """Messages per topic in the merged bag (composed recorder), after `stop`."""
         profile = None
         if PROFILE_VARIABLE not in os.environ:
             profile = self.run_dir / "fastdds.xml"
             profile.write_text(FASTDDS_PROFILE, encoding="utf-8")
-        self.env = _env(self.domain_id, profile)
+        self.env = graph_environment(self.domain_id, profile)
         self.processes: dict[str, ManagedProcess] = {}
         wanted = config.realtime if realtime is None else realtime
         top = max((p.priority for p in config.processes), default=0)
@@ -535,10 +159,10 @@ class Graph:
                 "with normal scheduling; expect more timing jitter (docs/nodes.md)")
         self.epoch: float | None = None
         self.result = GraphResult()
-        self._context: Context | None = None
+        self._session: Session | None = None
         self._node: Node | None = None
-        self._executor: Executor | None = None
         self._parameter_clients: dict[str, Client] = {}
+        self._parts: list[Path] = []
 
     # -- processes ------------------------------------------------------------------------
 
@@ -557,39 +181,64 @@ class Graph:
             os.replace(partial, path)
         return path
 
-    def argv(self, spec: ProcessSpec, extra: Mapping[str, Any] | None = None) -> list[str]:
-        """The command line of one process."""
-        argv = [_executable(spec.executable), *spec.args, "--ros-args",
-                "-r", f"__ns:={spec.namespace}", "-r", f"__node:={spec.basename}"]
-        for f in (*self.config.params, *spec.params):
-            argv += ["--params-file", str(f)]
-        overrides = self._overrides_file()
-        if overrides is not None:
-            argv += ["--params-file", str(overrides)]
+    def _start_params(self, spec: ProcessSpec) -> Path | None:
+        """The `epoch` of the start nodes of `spec` as its own params file (by node name)."""
+        starts = [n.node for n in spec.nodes if n.node in self.config.start]
+        if not starts:
+            return None
+        epoch = self.epoch if self.epoch is not None else PENDING_EPOCH
+        path = self.run_dir / f"{spec.name}.start.params.yaml"
+        doc = {node: {"ros__parameters": {"epoch": epoch}} for node in starts}
+        partial = path.with_name(path.name + ".partial")
+        partial.write_text(yaml.safe_dump(doc, sort_keys=False), encoding="utf-8")
+        os.replace(partial, path)
+        return path
+
+    def argv(self, spec: ProcessSpec) -> list[str]:
+        """The command line of one process: a node's console script, or `teleop_container`
+        with the nodes it composes."""
+        if spec.composed:
+            argv = [executable_path(CONTAINER), *(f"--node={n.executable}:{n.node}"
+                                                  for n in spec.nodes), "--ros-args"]
+        else:
+            (node,) = spec.nodes
+            argv = [executable_path(node.executable), *spec.args, "--ros-args",
+                    "-r", f"__ns:={node.namespace}", "-r", f"__node:={node.basename}"]
+        files = [*self.config.params, *spec.params, self._overrides_file(),
+                 self._start_params(spec)]
+        for f in files:
+            if f is not None:
+                argv += ["--params-file", str(f)]
         if self.config.time == "sim":
             argv += ["-p", "use_sim_time:=true"]
-        for key, value in (extra or {}).items():
-            argv += ["-p", f"{key}:={yaml.safe_dump(value, default_flow_style=True).strip()}"
-                     .replace("\n...", "")]
         return argv
 
+    def _part(self, spec: ProcessSpec) -> Path:
+        assert self.record is not None
+        return self.run_dir / "recording" / spec.name
+
     def _spawn(self, spec: ProcessSpec) -> ManagedProcess:
-        extra: dict[str, Any] = {}
-        if spec.node in self.config.start:
-            extra["epoch"] = self.epoch if self.epoch is not None else PENDING_EPOCH
-        proc = ManagedProcess(spec.name, self.argv(spec, extra), self.env, self.run_dir,
+        env = self.env
+        if self.record is not None and self.recorder == "composed":
+            part = self._part(spec)
+            if part.exists():  # a restarted process: keep what its first run recorded
+                part = part.with_name(f"{part.name}.{len(list(part.parent.glob(part.name + '*')))}")
+            part.parent.mkdir(parents=True, exist_ok=True)
+            env = {**env, RECORD_VARIABLE: str(part)}
+            self._parts.append(part)
+        proc = ManagedProcess(spec.name, self.argv(spec), env, self.run_dir,
                               spec.nice, spec.priority if self.realtime else 0)
         proc.start()
         self.processes[spec.name] = proc
         return proc
 
     def start(self) -> None:
-        """Start the probe, then every process (and the recorder when asked)."""
+        """Start the probe, then every process (and the recorder process when asked)."""
         self._start_probe()
         try:
             for spec in self.config.processes:
                 self._spawn(spec)
-            if self.record is not None:
+            if self.record is not None and self.recorder == "process":
                 self._start_recorder(self.record)
         except BaseException:
             self.stop()
@@ -611,7 +260,7 @@ class Graph:
             proc.popen.wait(timeout=SIGINT_TIMEOUT_S)
 
     def restart(self, name: str) -> None:
-        """Start process `name` again (with the graph's epoch if it is a start node)."""
+        """Start process `name` again (with the graph's epoch if it hosts a start node)."""
         self._process(name)
         self._spawn(self.config.process(name))
 
@@ -643,47 +292,33 @@ class Graph:
             if proc.escalated:
                 self.result.escalated[name] = proc.escalated
         self._stop_probe()
+        if self._parts and self.record is not None:
+            parts, self._parts = [p for p in self._parts if (p / "metadata.yaml").exists()
+                                  or p.exists()], []
+            self.recorded = merge_bags(parts, self.record, self.record_topics)
+            for part in parts:
+                shutil.rmtree(part, ignore_errors=True)
         return self.result
 
     # -- probe ----------------------------------------------------------------------------
 
     def _start_probe(self) -> None:
-        """The probe's participant, created with the children's discovery range and profile
-        (the process environment is restored afterwards)."""
+        """The probe's session, created with the children's discovery range and profile."""
         keys = ("ROS_AUTOMATIC_DISCOVERY_RANGE", PROFILE_VARIABLE)
-        saved = {k: os.environ.get(k) for k in keys}
-        for k in keys:
-            if k in self.env:
-                os.environ[k] = self.env[k]
-        try:
-            context = Context()
-            rclpy.init(context=context, domain_id=self.domain_id,
-                       signal_handler_options=SignalHandlerOptions.NO)
-            self._context = context
-            self._node = rclpy.create_node(
-                PROBE_NAME, context=context,
-                parameter_overrides=[Parameter("use_sim_time",
-                                               value=self.config.time == "sim")],
-            )
-        finally:
-            for k, v in saved.items():
-                if v is None:
-                    os.environ.pop(k, None)
-                else:
-                    os.environ[k] = v
-        self._executor = EventsExecutor(context=context)
-        self._executor.add_node(self._node)
+        self._session = Session(PROBE_NAME, domain_id=self.domain_id,
+                                environment={k: self.env[k] for k in keys if k in self.env},
+                                stop=self.stop_requested)
+        self._node = rclpy.create_node(
+            PROBE_NAME, context=self._session.context,
+            parameter_overrides=[Parameter("use_sim_time", value=self.config.time == "sim")],
+        )
+        self._session.add(self._node)
 
     def _stop_probe(self) -> None:
-        if self._executor is not None:
-            self._executor.shutdown()
-            self._executor = None
-        if self._node is not None:
-            self._node.destroy_node()
+        if self._session is not None:
+            self._session.close()
+            self._session = None
             self._node = None
-        if self._context is not None:
-            try_shutdown(context=self._context)
-            self._context = None
 
     @property
     def node(self) -> Node:
@@ -694,20 +329,17 @@ class Graph:
 
     def now(self) -> float:
         """The probe's ROS time (s): system time, or /clock in sim-time configs."""
-        return float(self.node.get_clock().now().nanoseconds) * 1e-9
+        return ns_to_stamp(self.node.get_clock().now().nanoseconds)
 
     def spin_once(self, timeout: float) -> None:
-        """Process probe callbacks for at most `timeout` s (wall), then check the processes."""
-        assert self._executor is not None
+        """Process probe callbacks for at most `timeout` s (wall), then check the processes;
+        StopRequested once the stop flag is set."""
+        assert self._session is not None
         end = time.monotonic() + max(0.0, timeout)
-        stop = self.stop_requested
         while True:
-            self._executor.spin_once(timeout_sec=max(0.0, min(POLL_S, end - time.monotonic())))
-            if stop is not None and stop.is_set():
-                # Raised here, between spins: a KeyboardInterrupt raised by Python's handler
-                # inside a probe callback reaches the EventsExecutor, which turns it into
-                # "RuntimeError: Unable to convert call argument '0' to Python object".
-                raise KeyboardInterrupt
+            self._session.spin_once(max(0.0, min(POLL_S, end - time.monotonic())))
+            if not self._session.ok():
+                raise StopRequested("stop requested")
             if time.monotonic() >= end:
                 break
         self.check()
@@ -744,8 +376,8 @@ class Graph:
         return out
 
     def _not_recorded(self) -> list[str]:
-        """Published topics to record that the recorder has not subscribed to yet."""
-        if self.record is None:
+        """Published topics to record that the recorder process has not subscribed to yet."""
+        if self.record is None or self.recorder != "process":
             return []
         node = self.node
         wanted = self.record_topics
@@ -872,15 +504,9 @@ def observe(
         node.create_subscription(WrenchStamped, topic, logger(
             decode_wrench, obs.wrench.setdefault(topic, [])), EVENT_QOS, raw=True)
     for topic in environment:
-        estimates = obs.environment.setdefault(topic, [])
-
-        def on_estimate(msg: JointState, out: list[EnvironmentEstimate] = estimates) -> None:
-            try:
-                out.append(from_environment_msg(msg))
-            except ValueError:
-                return
-
-        node.create_subscription(JointState, topic, on_estimate, ENVIRONMENT_QOS)
+        node.create_subscription(JointState, topic, logger(
+            decode_environment, obs.environment.setdefault(topic, [])), ENVIRONMENT_QOS,
+            raw=True)
     return obs
 
 
@@ -899,11 +525,13 @@ def watch(graph: Graph) -> dict[str, dict[str, str]]:
 
 __all__ = [
     "DEFAULT_DOMAIN_ID",
+    "FASTDDS_PROFILE",
     "Graph",
     "GraphConfig",
     "GraphResult",
     "ManagedProcess",
     "NodeFailedError",
+    "NodeSpec",
     "Observation",
     "ProcessSpec",
     "default_domain_id",

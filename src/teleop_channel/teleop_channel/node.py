@@ -23,126 +23,38 @@ import importlib
 import sys
 import time
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.context import Context
 from rclpy.node import Node
-from rclpy.publisher import Publisher
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from std_srvs.srv import Trigger
-from teleop_core.contract import CONTROL_QOS, ENVIRONMENT_QOS, EVENT_QOS
 from teleop_core.errors import ConfigError
-from teleop_core.node_runtime import (
-    Param,
-    Parameters,
-    Value,
-    Wake,
-    ros_clock,
-    run,
-    status,
-)
+from teleop_core.parameters import Value
+from teleop_runtime.contract import CONTROL_QOS, ENVIRONMENT_QOS, EVENT_QOS, ros_clock
+from teleop_runtime.diagnostics import status
+from teleop_runtime.outlet import Outlet
+from teleop_runtime.parameters import Parameters
+from teleop_runtime.session import Component, Session, run
 
+from teleop_channel.config import PARAMETERS, delay_spec, validate
 from teleop_channel.delay_line import DelayLine
-from teleop_channel.delay_models import DELAY_PARAMETERS, DelayModel, build_delay_model
+from teleop_channel.delay_models import DelayModel, build_delay_model
+from teleop_channel.routes import DIRECTIONS, RouteSpec
 from teleop_core import topics
 
 NODE_NAME = "teleop_channel_node"
-DIRECTIONS = ("forward", "backward")
 QOS_PROFILES: dict[str, QoSProfile] = {
     "control": CONTROL_QOS,
     "environment": ENVIRONMENT_QOS,
     "event": EVENT_QOS,
 }
-"""Route QoS by name (teleop_core.contract)."""
-DEFAULT_ROUTES = {
-    "forward": [f"{topics.SLAVE_COMMAND} {topics.REMOTE_SLAVE_COMMAND}"],
-    "backward": [
-        f"{topics.SLAVE_STATE} {topics.REMOTE_SLAVE_STATE}",
-        f"{topics.SLAVE_ENVIRONMENT} {topics.REMOTE_ENVIRONMENT}",
-    ],
-}
+"""Route QoS by name (`teleop_channel.routes.QOS_NAMES`)."""
 DISCOVERY_PERIOD_S = 0.1
 """How often unresolved routes look for their source's type in the graph (s)."""
 IDLE_TIMEOUT_S = 0.1
 """Longest sleep of the main loop when nothing is in flight (s)."""
-
-
-@dataclass(frozen=True)
-class RouteSpec:
-    """One parsed route: source and destination topics, optional type and QoS name."""
-
-    source: str
-    destination: str
-    msg_type: str = ""
-    qos: str = ""
-
-    @classmethod
-    def parse(cls, text: str) -> RouteSpec:
-        """``"SOURCE DESTINATION [TYPE [QOS]]"``; ConfigError on a malformed route."""
-        fields = text.split()
-        if not 2 <= len(fields) <= 4:
-            raise ConfigError(
-                f"route {text!r}: expected 'SOURCE DESTINATION [TYPE [QOS]]'")
-        spec = cls(*fields)
-        for topic in (spec.source, spec.destination):
-            if not topic.startswith("/"):
-                raise ConfigError(f"route {text!r}: topic {topic!r} must be absolute")
-        if spec.source == spec.destination:
-            raise ConfigError(f"route {text!r}: source and destination are the same topic")
-        if spec.msg_type and spec.msg_type.count("/") != 2:
-            raise ConfigError(f"route {text!r}: type {spec.msg_type!r} must be pkg/msg/Name")
-        if spec.qos and spec.qos not in QOS_PROFILES:
-            raise ConfigError(
-                f"route {text!r}: QoS {spec.qos!r} is not one of {', '.join(QOS_PROFILES)}")
-        return spec
-
-
-def _param_table() -> list[Param]:
-    table: list[Param] = [
-        Param("seed", 1, "seed of the delay models' random streams", 0, 2**31 - 1,
-              read_only=True, reason="the streams are drawn at start-up"),
-        Param("statistics_period", 1.0, "period of /channel/statistics (s)", 0.01, 3600.0,
-              read_only=True, reason="the timer is created at start-up"),
-    ]
-    for direction in DIRECTIONS:
-        what = "master → slave" if direction == "forward" else "slave → master"
-        table.append(Param(
-            f"{direction}.routes", DEFAULT_ROUTES[direction],
-            f"{what} routes 'SOURCE DESTINATION [TYPE [QOS]]'", read_only=True,
-            reason="subscriptions are created at start-up"))
-        table.append(Param(
-            f"{direction}.preserve_order", False, f"{what}: FIFO path (no reordering)",
-            read_only=True, reason="the delay line is built at start-up"))
-        for key, spec in DELAY_PARAMETERS.items():
-            default = spec.default
-            numeric = not isinstance(default, str)
-            table.append(Param(
-                f"{direction}.{key}", float(default) if numeric else default,
-                f"{what}: {spec.description}",
-                spec.minimum if numeric else None,
-                spec.maximum if numeric else None,
-                choices=spec.choices))
-    return table
-
-
-PARAMETERS = _param_table()
-
-
-def _spec(values: Mapping[str, Value], direction: str) -> dict[str, object]:
-    return {key: values[f"{direction}.{key}"] for key in DELAY_PARAMETERS}
-
-
-def _validate(values: Mapping[str, Value]) -> str | None:
-    try:
-        for direction in DIRECTIONS:
-            build_delay_model(_spec(values, direction))
-            routes = values[f"{direction}.routes"]
-            for route in routes if isinstance(routes, list) else [str(routes)]:
-                RouteSpec.parse(route)
-    except ConfigError as exc:
-        return str(exc)
-    return None
 
 
 def _message_class(msg_type: str) -> type:
@@ -159,15 +71,18 @@ class Route:
     def __init__(self, spec: RouteSpec, direction: str) -> None:
         self.spec = spec
         self.direction = direction
-        self.publisher: Publisher | None = None
+        self.publisher: Outlet | None = None
 
 
 class ChannelNode(Node):
     """The relay: raw subscriptions → DelayLine per direction → raw publishers."""
 
-    def __init__(self) -> None:
-        super().__init__(NODE_NAME)
-        self.params = p = Parameters(self, PARAMETERS, validate=_validate, apply=self._apply)
+    def __init__(
+        self, context: Context | None = None, name: str = NODE_NAME,
+        namespace: str | None = None,
+    ) -> None:
+        super().__init__(name, context=context, namespace=namespace)
+        self.params = p = Parameters(self, PARAMETERS, validate=validate, apply=self._apply)
         self._now = ros_clock(self)
         rngs = [np.random.default_rng(s) for s in
                 np.random.SeedSequence(p.get_int("seed")).spawn(4)]
@@ -183,21 +98,23 @@ class ChannelNode(Node):
                             for text in p.get_strings(f"{direction}.routes")]
         self._pending = list(self.routes)
         self._next_discovery = 0.0
-        self._stats_pub = self.create_publisher(
-            DiagnosticArray, topics.CHANNEL_STATISTICS, EVENT_QOS)
+        self._stats_pub = Outlet(self, DiagnosticArray, topics.CHANNEL_STATISTICS, EVENT_QOS)
         self.create_timer(p.get_float("statistics_period"), self.publish_statistics)
+        self._tolerance = p.get_float("delivery_tolerance")
         self.create_service(Trigger, "~/reset_statistics", self._reset_statistics)
         self._resolve()
 
     def _model(self, direction: str) -> DelayModel:
-        return build_delay_model(_spec(self.params.values, direction))
+        return build_delay_model(delay_spec(self.params.values, direction))
 
     def _apply(self, changed: Mapping[str, Value]) -> None:
+        if "delivery_tolerance" in changed:
+            self._tolerance = self.params.get_float("delivery_tolerance")
         for direction in DIRECTIONS:
             if any(name.startswith(direction + ".") for name in changed):
                 self.lines[direction].set_model(self._model(direction))
                 self.get_logger().info(
-                    f"{direction} delay model changed: {_spec(self.params.values, direction)}")
+                    f"{direction} delay model changed: {delay_spec(self.params.values, direction)}")
 
     def _resolve(self) -> None:
         """Create the subscription and publisher of every route whose type is now known."""
@@ -223,7 +140,7 @@ class ChannelNode(Node):
 
     def _connect(self, route: Route, msg_class: type, qos: QoSProfile) -> None:
         line = self.lines[route.direction]
-        route.publisher = self.create_publisher(msg_class, route.spec.destination, qos)
+        route.publisher = Outlet(self, msg_class, route.spec.destination, qos)
 
         def relay(data: bytes) -> None:
             line.push((route, data), self._now())
@@ -247,23 +164,29 @@ class ChannelNode(Node):
         for direction, line in self.lines.items():
             values: dict[str, float | int | str | bool] = dict(line.statistics.as_dict())
             values["pending"] = line.pending
+            for route in self.routes:
+                if route.direction == direction and route.publisher is not None:
+                    values[f"published {route.publisher.topic}"] = route.publisher.count
             unresolved = sum(1 for r in self._pending if r.direction == direction)
             values["unresolved_routes"] = unresolved
             msg.status.append(status(f"channel/{direction}", values, 1 if unresolved else 0,
                                      "waiting for source topics" if unresolved else ""))
-        self._stats_pub.publish(msg)
+        self._stats_pub.publish_message(msg)
 
     def wake(self) -> float:
         """Deliver what is due; the time (s) until the next delivery, at most IDLE_TIMEOUT_S."""
         now = self._now()
+        tolerance = self._tolerance
         timeout = IDLE_TIMEOUT_S
         for line in self.lines.values():
-            for route, data in line.pop_due(now):
+            # Awake anyway (an arrival): deliver what falls due within the tolerance too; the
+            # next wake-up may come the tolerance late, when an arrival may take it along.
+            for route, data in line.pop_due(now + tolerance):
                 assert route.publisher is not None
                 route.publisher.publish(data)
             due = line.next_due()
             if due is not None:
-                timeout = min(timeout, due - now)
+                timeout = min(timeout, due + tolerance - now)
         if self._pending:
             wall = time.monotonic()
             if wall >= self._next_discovery:
@@ -288,14 +211,17 @@ def _matching_qos(offered: QoSProfile) -> QoSProfile:
     )
 
 
-def _build() -> tuple[Node, Wake | None]:
-    node = ChannelNode()
+def component(
+    session: Session, name: str = NODE_NAME, namespace: str | None = None
+) -> Component:
+    """The node on `session`'s context, with its paced work."""
+    node = ChannelNode(session.context, name, namespace)
     return node, node.wake
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Console script `teleop_channel_node`."""
-    return run(NODE_NAME, _build, argv)
+    return run(NODE_NAME, lambda session: [component(session)], argv)
 
 
 if __name__ == "__main__":

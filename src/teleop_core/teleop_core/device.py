@@ -40,6 +40,9 @@ class DeviceParameters:
     """Lower end of travel (m)."""
     position_max_m: float = 0.05
     """Upper end of travel (m)."""
+    speed_limit_m_s: float = 3.2
+    """Maximum speed (m/s): Faulhaber LM 2070 datasheet ("speed max." ≈ 3.2 m/s); an
+    assumption for other rods. Bounds plausible velocities (`teleop_core.guards`)."""
 
     @property
     def current_limit_a(self) -> float:

@@ -15,3 +15,8 @@ class BagError(TeleopError):
 
 class EstimationError(TeleopError):
     """An estimator or contact model was asked for something it cannot do."""
+
+
+class StopRequested(TeleopError):  # noqa: N818 - a request, not an error condition
+    """A stop flag (SIGINT, SIGTERM or the caller's) was set while a session was spinning; the
+    CLI reports it as an interruption (status 130), not as an error."""

@@ -13,6 +13,26 @@ NMT OPERATIONAL, it does what a drive does at its synchronisation point:
    F = sat(target torque, ±max torque 0x6072) · F_r / 1000 in OPERATION ENABLED, else 0 —
    so the torque actual reported at t_{k+1} is the force applied over [t_k, t_{k+1}].
 
+The target torque goes through `teleop_sim.device_behaviour.DeviceBehaviour`, the device
+behaviour the simulated device node has too, with `setpoint_latency` 1: every write of 0x6071
+(an RPDO applied at the SYNC, or an SDO download) is a setpoint taken in the period
+[t_{k-1}, t_k] in which it arrived; the SYNC at t_k ends that period, and the last setpoint
+taken in it is the one held (zero-order hold) over [t_k, t_{k+1}] and on until the next one —
+exactly what `teleop_sim_node` does with `setpoint_latency` 1. Because that force is known
+when the period starts (`DeviceBehaviour.upcoming`), the drive integrates the period at its
+SYNC, before the period runs, instead of when it ends as the sim node does; the TPDOs of a SYNC
+go out before that integration. What the drive does differently from the sim node:
+
+- no command timeout: without new setpoints the drive holds the last one for ever (as a real
+  drive without its own communication supervision does); stopping a silent master is the
+  CANopen master's watchdog and heartbeat supervision (`teleop_hardware.safety`);
+- no order or finite checks that could fire: setpoints are int16 values ordered by the bus,
+  with no stamps of their own (their stamp is the drive's device time, the plant time at the
+  SYNC that started the period);
+- the held setpoint is in per mille of the rated torque and is gated by the power state
+  machine (OPERATION ENABLED, CST mode) and clamped to 0x6072 when it is applied, not when it
+  arrives; an NMT reset node forgets it (the EDS default 0).
+
 Quick stop (QUICK STOP ACTIVE) removes the torque at once and stays there (option code 6
 with an instant ramp). `inject_fault` raises an EMCY and enters FAULT; a rising edge of
 controlword bit 7 resets it (EMCY "error reset"). `stop_heartbeat` silences the heartbeat.
@@ -41,6 +61,7 @@ from canopen.objectdictionary import ODVariable
 from canopen.pdo import PdoMap
 from teleop_core.errors import ConfigError, TeleopError
 from teleop_core.samples import JointSample
+from teleop_sim.device_behaviour import DeviceBehaviour
 from teleop_sim.environments import FreeSpace
 from teleop_sim.environments import material as build_material
 from teleop_sim.operators import Delayed, ImpedanceOperator, Load, ScenarioClock, Sinusoid
@@ -134,6 +155,12 @@ class EmulatedDrive:
         self._pending: list[PdoMap] = []
         self._syncs = 0
         self._limited = False
+        self._setpoint = DeviceBehaviour(setpoint_latency=1)
+        """Target torque (per mille): hold and one period of setpoint latency (module doc)."""
+        self._time_s = 0.0
+        """Device time (s): the plant time integrated so far."""
+        self._period_start_s = 0.0
+        """Device time at the start of the period in progress (the last SYNC's plant time)."""
         self._reading = plant.read()
         self._network: canopen.Network | None = None
         self._owns_network = False
@@ -222,6 +249,11 @@ class EmulatedDrive:
         return str(self._node.nmt.state)
 
     @property
+    def setpoint(self) -> DeviceBehaviour:
+        """The target torque's hold and latency (per mille; counters of the setpoints)."""
+        return self._setpoint
+
+    @property
     def reading(self) -> Reading:
         """The plant reading at the latest SYNC."""
         return self._reading
@@ -271,6 +303,7 @@ class EmulatedDrive:
             self._store(MAX_TORQUE, self._scaling.max_torque_permille)
             self._controlword = 0
             self._pending.clear()
+            self._setpoint.reset()
         self._publish_actuals()
 
     # -- state machine --------------------------------------------------------------------
@@ -295,6 +328,9 @@ class EmulatedDrive:
         with self._lock:
             if index == CONTROLWORD:
                 self._apply_controlword(int(od.decode_raw(data)))
+            elif index == TARGET_TORQUE:
+                start = self._period_start_s
+                self._setpoint.take(start, float(od.decode_raw(data)), start)
             elif index == MODES_OF_OPERATION:
                 mode = int(od.decode_raw(data))
                 if mode not in (0, CYCLIC_SYNCHRONOUS_TORQUE):
@@ -367,7 +403,7 @@ class EmulatedDrive:
         ):
             return 0.0
         limit = self._get(MAX_TORQUE)
-        target = self._get(TARGET_TORQUE)
+        target = self._setpoint.upcoming
         applied = min(max(target, -limit), limit)
         self._limited = applied != target
         return applied * self._get(MOTOR_RATED_TORQUE) / 1e6
@@ -390,8 +426,14 @@ class EmulatedDrive:
             pending, self._pending = self._pending, []
             for rpdo in pending:
                 self._apply_rpdo(rpdo)
+            # End the period that started at the previous SYNC: its last setpoint is the force
+            # of the period that starts now, integrated right away.
+            self._setpoint.period(self._period_start_s)
+            self._period_start_s = self._time_s
             force = self._force()
-            self._reading = self._plant.advance(force, self._get(CYCLE_PERIOD) * 1e-6)
+            duration = self._get(CYCLE_PERIOD) * 1e-6
+            self._reading = self._plant.advance(force, duration)
+            self._time_s += duration
 
 
 def build_plant(
@@ -421,17 +463,14 @@ def _run_ros_node(args: argparse.Namespace, bus: BusConfig, argv: Sequence[str])
     """The drive as ROS node: `epoch` parameter, ground-truth WrenchStamped per SYNC."""
     # rclpy only when asked for: the drive itself stays ROS-free.
     from geometry_msgs.msg import WrenchStamped  # noqa: PLC0415
+    from rclpy.context import Context  # noqa: PLC0415
     from rclpy.node import Node  # noqa: PLC0415
-    from teleop_core.contract import EVENT_QOS  # noqa: PLC0415
-    from teleop_core.node_runtime import (  # noqa: PLC0415
-        EvaluationPublisher,
-        Param,
-        Parameters,
-        Value,
-        Wake,
-        encode_wrench,
-        run,
-    )
+    from teleop_core.parameters import Param, Value  # noqa: PLC0415
+    from teleop_core.wire import encode_wrench  # noqa: PLC0415
+    from teleop_runtime.contract import EVENT_QOS  # noqa: PLC0415
+    from teleop_runtime.outlet import EvaluationOutlet  # noqa: PLC0415
+    from teleop_runtime.parameters import Parameters  # noqa: PLC0415
+    from teleop_runtime.session import Component, Session, run  # noqa: PLC0415
 
     from teleop_core import topics  # noqa: PLC0415
 
@@ -440,8 +479,8 @@ def _run_ros_node(args: argparse.Namespace, bus: BusConfig, argv: Sequence[str])
     class DriveNode(Node):
         """The ROS side of one emulated drive: scenario clock and ground truth."""
 
-        def __init__(self) -> None:
-            super().__init__(program)
+        def __init__(self, context: Context) -> None:
+            super().__init__(program, context=context)
             self.plant = plant = build_plant(
                 args.material, args.contact_position, args.operator, args.seed,
                 reference=args.reference, motion_start_s=args.motion_start)
@@ -455,8 +494,7 @@ def _run_ros_node(args: argparse.Namespace, bus: BusConfig, argv: Sequence[str])
             self.joint = "master" if args.operator else "slave"
             self.topic = topics.MASTER_SIM_OPERATOR_FORCE if args.operator else (
                 topics.SLAVE_SIM_ENVIRONMENT_FORCE)
-            self.truth = EvaluationPublisher(
-                self.create_publisher(WrenchStamped, self.topic, EVENT_QOS))
+            self.truth = EvaluationOutlet(self, WrenchStamped, self.topic, EVENT_QOS)
             self.drive = EmulatedDrive.on_bus(plant, bus, node_id=args.node_id,
                                               on_sync=self.on_sync)
 
@@ -480,11 +518,11 @@ def _run_ros_node(args: argparse.Namespace, bus: BusConfig, argv: Sequence[str])
             self.drive.close()
             super().destroy_node()  # type: ignore[no-untyped-call]
 
-    def build() -> tuple[Node, Wake | None]:
-        node = DriveNode()
+    def build(session: Session) -> list[Component]:
+        node = DriveNode(session.context)
         print(f"{program}: node {node.drive.node_id} on {bus}, ground truth on {node.topic}",
               flush=True)
-        return node, None
+        return [(node, None)]
 
     return run(program, build, argv)
 

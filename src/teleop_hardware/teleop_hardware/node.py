@@ -10,35 +10,45 @@ activate = OPERATION ENABLED and cyclic exchange; deactivate = quick stop, then 
 cleanup = disconnect; shutdown and error = safe state, disconnect. `~/estop`
 (std_srvs/Trigger) latches a quick stop until deactivate + activate. The safety logic is
 `teleop_hardware.safety`, run in the client's cycle thread (docs/hardware.md).
+
+Composed with its site controller (`teleop_runtime.composition`: one process per site, e.g.
+`config/can.yaml`) the node is a `LocalDevice`: `attach_controller` stops taking
+device/command from DDS, and for each drive sample it publishes device/state and calls the
+controller's `control` with the sample, writing the force it returns to the drive
+(`DriveClient.command`; the controller publishes device/command itself). Samples arrive on
+python-can's notifier thread, the controller lives on the executor thread: the notifier
+thread only appends the sample to a bounded deque (`HANDOFF_DEPTH`, the DDS path's queue
+depth; an overflow drops the oldest, counted) and, when no hand-over is pending, posts one
+with `executor.create_task` (thread-safe; rclpy's EventsExecutor supports no guard
+conditions). The executor thread then works through the deque in order. As the topic path,
+the in-process path serves samples only while the node is active.
 """
 
 from __future__ import annotations
 
 import math
 import sys
+import time
+from collections import deque
 from collections.abc import Mapping, Sequence
 
+from rclpy.context import Context
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.lifecycle.publisher import LifecyclePublisher
-from rclpy.node import Node
+from rclpy.parameter import Parameter
 from rclpy.subscription import Subscription
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
-from teleop_core.contract import CONTROL_QOS
 from teleop_core.device import LM2070, THESIS_FORCE_LIMIT_N
 from teleop_core.errors import TeleopError
-from teleop_core.node_runtime import (
-    Diagnostics,
-    Param,
-    Parameters,
-    Value,
-    Wake,
-    decode_or_nan,
-    encode_joint_state,
-    ros_clock,
-    run,
-)
+from teleop_core.parameters import Param, Value
 from teleop_core.samples import JointSample
+from teleop_core.wire import decode_or_nan, encode_joint_state
+from teleop_runtime.composition import DeviceController
+from teleop_runtime.contract import CONTROL_QOS, ros_clock
+from teleop_runtime.diagnostics import Diagnostics
+from teleop_runtime.parameters import Parameters
+from teleop_runtime.session import Component, Session, run
 
 from teleop_core import topics
 from teleop_hardware.bus import (
@@ -59,8 +69,11 @@ AT_CONFIGURE = "read at configure"
 EXIT_AUTOSTART_FAILED = 3
 """Exit status of the console script when `autostart`'s configure or activate fails (no drive
 answering, wrong identity, the drive refusing its configuration or OPERATION ENABLED). Bad
-parameter values exit with `teleop_core.node_runtime.EXIT_CONFIG` (2)."""
+parameter values exit with `teleop_runtime.session.EXIT_CONFIG` (2)."""
 _SOFT_MARGIN_M = 0.005
+HANDOFF_DEPTH = CONTROL_QOS.depth
+"""Drive samples the in-process hand-over holds for the executor thread (as many as the DDS
+path's queue); more while the executor is busy drop the oldest (`handoff_dropped`)."""
 
 PARAMETERS: list[Param] = [
     Param("role", "", "site: master | slave (absolute /<role>/device topics); '' = topics "
@@ -128,9 +141,13 @@ def _validate(values: Mapping[str, Value]) -> str | None:
 class HardwareDeviceNode(LifecycleNode):
     """Lifecycle device node around a `DriveClient` (and, with `emulate`, an `EmulatedDrive`)."""
 
-    def __init__(self, **kwargs: object) -> None:
+    def __init__(
+        self, *, context: Context | None = None, name: str = NODE_NAME,
+        namespace: str | None = None, parameter_overrides: list[Parameter] | None = None,
+    ) -> None:
         """Declare the parameters (ConfigError names a bad one), diagnostics and the e-stop."""
-        super().__init__(NODE_NAME, **kwargs)  # type: ignore[arg-type]
+        super().__init__(name, context=context, namespace=namespace,
+                         parameter_overrides=parameter_overrides)
         self.params = p = Parameters(self, PARAMETERS, validate=_validate)
         role = p.get_str("role")
         self._state_topic = topics.MASTER_DEVICE_STATE if role == "master" else (
@@ -143,9 +160,19 @@ class HardwareDeviceNode(LifecycleNode):
         self._drive: EmulatedDrive | None = None
         self._state_pub: LifecyclePublisher | None = None
         self._command_sub: Subscription | None = None
+        self._controller: DeviceController | None = None
+        self._handoff: deque[JointSample] = deque(maxlen=HANDOFF_DEPTH)
+        self._serve_pending = False
         self._last_command_stamp = -math.inf
+        self._next_drop_warning = -math.inf
         self.dropped_nonfinite = 0
         self.dropped_out_of_order = 0
+        self.published = 0
+        """device/state samples published (topic and in-process paths)."""
+        self.served = 0
+        """Samples handed to the in-process controller."""
+        self.handoff_dropped = 0
+        """Samples lost in the hand-over (the deque overflowed, or the node went inactive)."""
         self.last_error: str | None = None
         """Why the last configure or activate failed (None once one succeeds)."""
         self._log = self.get_logger()
@@ -211,6 +238,10 @@ class HardwareDeviceNode(LifecycleNode):
             "dropped_nonfinite": self.dropped_nonfinite,
             "dropped_out_of_order": self.dropped_out_of_order,
             "safe": self.is_safe(),
+            "published": self.published,
+            "in_process": self._controller is not None,
+            "served": self.served,
+            "handoff_dropped": self.handoff_dropped,
         }
         if client is not None:
             stats = client.stats
@@ -254,9 +285,10 @@ class HardwareDeviceNode(LifecycleNode):
         self._state_pub = self.create_lifecycle_publisher(
             JointState, self._state_topic, CONTROL_QOS
         )
-        self._command_sub = self.create_subscription(
-            JointState, self._command_topic, self._on_command, CONTROL_QOS, raw=True
-        )
+        if self._controller is None:
+            self._command_sub = self.create_subscription(
+                JointState, self._command_topic, self._on_command, CONTROL_QOS, raw=True
+            )
         self._log.info(
             f"drive node {config.node_id} on {bus} configured (vendor "
             f"0x{identity.vendor_id:08X}, product 0x{identity.product_code:08X}, "
@@ -343,28 +375,88 @@ class HardwareDeviceNode(LifecycleNode):
             self.destroy_subscription(self._command_sub)
             self._command_sub = None
 
+    # -- in-process controller ------------------------------------------------------------
+
+    def attach_controller(self, controller: DeviceController) -> None:
+        """Serve `controller` in this process (`LocalDevice`, see the module docstring): each
+        drive sample goes to its `control` on the executor thread, and the force it returns
+        to the drive; device/command is no longer taken from DDS."""
+        controller.take_device_in_process()
+        if self._command_sub is not None:
+            self.destroy_subscription(self._command_sub)
+            self._command_sub = None
+        self._controller = controller
+
+    def _hand_over(self, sample: JointSample) -> None:
+        """Notifier thread: queue `sample` for the executor thread and wake it if needed."""
+        pub = self._state_pub
+        if pub is None or not pub.is_activated:
+            return
+        queue = self._handoff
+        if len(queue) == HANDOFF_DEPTH:
+            self.handoff_dropped += 1  # the append below drops the oldest
+        queue.append(sample)
+        if self._serve_pending:
+            return
+        executor = self.executor
+        if executor is None:  # not spinning yet: the samples wait in the (bounded) deque
+            return
+        self._serve_pending = True
+        executor.create_task(self._serve)
+
+    def _serve(self) -> None:
+        """Executor thread: publish and control the queued samples, oldest first. Only those
+        queued when it starts: the ones that arrive meanwhile have posted the next call."""
+        self._serve_pending = False  # before draining: a sample queued from now on posts again
+        queue = self._handoff
+        controller = self._controller
+        for _ in range(len(queue)):
+            sample = queue.popleft()
+            pub, client = self._state_pub, self._client
+            if pub is None or client is None or controller is None or not pub.is_activated:
+                self.handoff_dropped += 1 + len(queue)
+                queue.clear()
+                return
+            pub.publish(encode_joint_state(sample, self.joint))
+            self.published += 1
+            self.served += 1
+            force = controller.control(sample)
+            if force is not None:
+                self._take_command(sample.stamp, force)
+
     # -- data path ------------------------------------------------------------------------
 
     def _on_command(self, data: bytes) -> None:
+        command = decode_or_nan(data)
+        self._take_command(command.stamp, command.effort)
+
+    def _take_command(self, stamp: float, effort: float) -> None:
+        """A force command for the drive: dropped and counted if non-finite or out of order."""
         client = self._client
         if client is None:
             return
-        command = decode_or_nan(data)
-        if not (math.isfinite(command.stamp) and math.isfinite(command.effort)):
+        if not (math.isfinite(stamp) and math.isfinite(effort)):
             self.dropped_nonfinite += 1
-        elif command.stamp < self._last_command_stamp:
+        elif stamp < self._last_command_stamp:
             self.dropped_out_of_order += 1
         else:
-            self._last_command_stamp = command.stamp
-            client.command(command.effort)
+            self._last_command_stamp = stamp
+            client.command(effort)
             return
-        self._log.warning("force command dropped (non-finite or out of order)",
-                          throttle_duration_sec=1.0)
+        now = time.monotonic()
+        if now >= self._next_drop_warning:  # rclpy's own throttle costs a stack walk per call
+            self._next_drop_warning = now + 1.0
+            self._log.warning("force command dropped (non-finite or out of order)")
 
     def _on_sample(self, sample: JointSample) -> None:
+        """Notifier thread: publish the sample, or hand it to the in-process controller."""
+        if self._controller is not None:
+            self._hand_over(sample)
+            return
         pub = self._state_pub
-        if pub is not None and self.context.ok():
+        if pub is not None and pub.is_activated and self.context.ok():
             pub.publish(encode_joint_state(sample, self.joint))
+            self.published += 1
 
     def _on_event(self, text: str) -> None:
         self._log.warning(text)
@@ -395,8 +487,11 @@ def autostart(node: HardwareDeviceNode) -> None:
             raise AutostartError(node.last_error or f"{name} failed (see the log above)")
 
 
-def _build() -> tuple[Node, Wake | None]:
-    node = HardwareDeviceNode()
+def component(
+    session: Session, name: str = NODE_NAME, namespace: str | None = None
+) -> Component:
+    """The node on `session`'s context, configured and activated with `autostart`."""
+    node = HardwareDeviceNode(context=session.context, name=name, namespace=namespace)
     if node.params.get_bool("autostart"):
         try:
             autostart(node)
@@ -410,7 +505,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Console script `teleop_hardware_node`: exit status 0, 2 on bad parameters, 3 when
     `autostart` fails (one error line, no traceback)."""
     try:
-        return run(NODE_NAME, _build, argv)
+        return run(NODE_NAME, lambda session: [component(session)], argv)
     except AutostartError as exc:
         print(f"{NODE_NAME}: error: autostart: {exc}; exiting with status "
               f"{EXIT_AUTOSTART_FAILED}", file=sys.stderr, flush=True)

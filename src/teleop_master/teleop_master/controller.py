@@ -14,8 +14,13 @@ Per period the master (thesis 4.2-4.4):
 5. turns its own reference into a force with the DOB (4.5) and sends the slave its reference
    as a force for the slave's nominal model (A_n·q̈_s, the "K_n i_ref" of 4.27), together with
    q_m and q̇_m, which the slave's convergence terms (4.26) act on.
-A stale slave link (nothing for `stale_timeout_s`) puts the master in its safe state: zero
-force and no slave command, so the slave's own watchdog holds it too.
+A stale slave link (nothing for `stale_timeout_s`), a faulted one or a faulted device stream
+puts the master in its safe state: zero force and no slave command, so the slave's own watchdog
+holds it too.
+
+Every input passes a guard first (`teleop_core.guards`): device samples (`device_guard`,
+plausible for `nominal`), slave states (`link`, plausible for `slave_nominal`, echo stamps
+not from the future) and environment estimates (the renderer's checks, `rendering`).
 """
 
 from __future__ import annotations
@@ -31,8 +36,9 @@ from teleop_core.control.passivity import PassivityObserverController
 from teleop_core.control.predictor import ObserverPredictor
 from teleop_core.device import LM2070, DeviceParameters
 from teleop_core.errors import ConfigError
+from teleop_core.guards import DEFAULT_FUTURE_TOLERANCE_S, Plausibility, SampleGuard
 from teleop_core.samples import EnvironmentEstimate, JointSample
-from teleop_core.site import ObserverConfig, RemoteLink, device_observers
+from teleop_core.site import STALE_TIMEOUT_S, ObserverConfig, RemoteLink, device_observers
 
 
 class ControlMode(StrEnum):
@@ -82,7 +88,9 @@ class MasterConfig:
     bilateral: BilateralGains = field(default_factory=BilateralGains)
     motion: MotionGains = field(default_factory=MotionGains)
     predictor_cutoff_rad_s: float = 20.0
-    stale_timeout_s: float = 0.05
+    stale_timeout_s: float = STALE_TIMEOUT_S
+    future_tolerance_s: float = DEFAULT_FUTURE_TOLERANCE_S
+    """How far an input's stamp may lead the local clock (s; `teleop_core.guards`)."""
     passivity: bool = False
     """Time-domain passivity observer/controller at the operator port (bilateral mode)."""
     passivity_max_damping_n_s_per_m: float = 200.0
@@ -105,7 +113,6 @@ _PREDICTED, _BILATERAL = RenderPoint.PREDICTED, ControlMode.BILATERAL
 """Enum members as module constants: `Enum.MEMBER` costs an attribute look-up through the
 enum class on every control period."""
 _NAN = math.nan
-_isfinite = math.isfinite
 _new = tuple.__new__
 """Builds the NamedTuples of the control period without their Python-level `__new__`."""
 
@@ -119,7 +126,10 @@ class MasterController:
         self.config = config
         self.renderer = renderer
         self.acceleration, self.rfob = device_observers(config.nominal, config.observers, config.dt)
-        self.link = RemoteLink(config.stale_timeout_s)
+        self.link = RemoteLink(config.stale_timeout_s, Plausibility.for_state(config.slave_nominal),
+                               config.future_tolerance_s)
+        self.device_guard = SampleGuard(Plausibility.for_state(config.nominal),
+                                        config.future_tolerance_s)
         self.predictor = (
             ObserverPredictor(config.dt, config.motion, config.predictor_cutoff_rad_s)
             if config.predictor
@@ -130,7 +140,6 @@ class MasterController:
             if config.passivity
             else None
         )
-        self.dropped_device_samples = 0
         self.sample_periods = SamplePeriods(config.dt)
         self.dropped_environment = 0
 
@@ -151,12 +160,21 @@ class MasterController:
             return
         self.renderer.update(estimate, now)
 
-    def step(self, device: JointSample) -> MasterOutput | None:
-        """One control period on a master device sample; None when it is not finite."""
-        now, q_m, v_m, effort, _ = device
-        if not (_isfinite(now) and _isfinite(q_m) and _isfinite(v_m) and _isfinite(effort)):
-            self.dropped_device_samples += 1
+    @property
+    def dropped_device_samples(self) -> int:
+        """Device samples the guard dropped, for any reason."""
+        return self.device_guard.dropped
+
+    def step(self, device: JointSample, now: float | None = None) -> MasterOutput | None:
+        """One control period on a master device sample; None when the device guard drops it.
+
+        The period's time is the sample's stamp; `now` (the local clock) only serves the
+        guard's future-stamp check, skipped when None.
+        """
+        device_guard = self.device_guard
+        if not device_guard.accept(device, device[0] if now is None else now):
             return None
+        now, q_m, v_m, effort, _ = device
         cfg = self.config
         acceleration = self.acceleration
         periods = self.sample_periods.since_last(now)
@@ -167,7 +185,7 @@ class MasterController:
         link = self.link
         remote = link.last
         predictor = self.predictor
-        if remote is None or not link.fresh(now):
+        if remote is None or not link.fresh(now) or device_guard.faulted:
             if predictor is not None:
                 predictor.started = False
             u = acceleration.hold_zero(v_m)

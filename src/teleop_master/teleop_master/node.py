@@ -22,167 +22,81 @@ import sys
 from collections.abc import Mapping, Sequence
 from dataclasses import replace
 
+from rclpy.context import Context
 from rclpy.node import Node
+from rclpy.subscription import Subscription
 from sensor_msgs.msg import JointState
-from teleop_core.contract import CONTROL_QOS, ENVIRONMENT_QOS, from_environment_msg
-from teleop_core.control.bilateral import BilateralGains, MotionGains
-from teleop_core.device import LM2070
-from teleop_core.estimation.contact_models import CONTACT_MODELS
-from teleop_core.node_runtime import (
-    Diagnostics,
-    EvaluationPublisher,
-    LoopTiming,
-    OutputGuard,
-    Param,
-    Parameters,
-    StreamGuard,
-    TransitionLog,
-    Value,
-    Wake,
-    decode_or_nan,
-    encode_joint_state,
-    ros_clock,
-    run,
-    site_config,
-    site_parameters,
-)
+from teleop_core.guards import Rejection
+from teleop_core.loop import LoopTiming, OutputGuard
+from teleop_core.parameters import Value
 from teleop_core.samples import JointSample
+from teleop_core.wire import MalformedMessageError, decode_environment, encode_joint_state
+from teleop_core.wire.checked import decode_checked
+from teleop_runtime.contract import CONTROL_QOS, ENVIRONMENT_QOS, ros_clock
+from teleop_runtime.diagnostics import Diagnostics, TransitionLog
+from teleop_runtime.outlet import EvaluationOutlet, Outlet
+from teleop_runtime.parameters import Parameters
+from teleop_runtime.session import Component, Session, run
 
 from teleop_core import topics
-from teleop_master.controller import (
-    ControlMode,
-    ForceFeedback,
-    MasterConfig,
-    MasterController,
-    RenderPoint,
+from teleop_master.config import (
+    PARAMETERS,
+    bilateral_gains,
+    master_config,
+    motion_gains,
+    rendering_config,
 )
-from teleop_master.rendering import EstimatedEnvironment, RenderingConfig
+from teleop_master.controller import (
+    MasterController,
+)
+from teleop_master.rendering import EstimatedEnvironment
 
 NODE_NAME = "teleop_master_node"
 SLAVE_PREDICTION = "/master/slave_prediction"
 """The slave state and force the master's law used this period (for evaluation)."""
-LAW_FIXED = "switching the law while running is not bumpless"
-
-RENDER_FIXED = "the renderer is built at start-up"
-
-_B = BilateralGains()
-_R = RenderingConfig()
-_M = MotionGains()
-
-PARAMETERS: list[Param] = [
-    *site_parameters(),
-    Param("mode", "bilateral", "law: bilateral (4.17/4.18, 4.35/4.36) or motion (4.27)",
-          choices=tuple(ControlMode), read_only=True, reason=LAW_FIXED),
-    Param("predictor", True, "observer-predictor (4.19-4.26) on the delayed slave",
-          read_only=True, reason=LAW_FIXED),
-    Param("force_feedback", "delayed", "slave force reflected to the operator",
-          choices=tuple(ForceFeedback), read_only=True, reason=LAW_FIXED),
-    Param("render_point", "predicted", "where the local environment model is evaluated",
-          choices=tuple(RenderPoint), read_only=True, reason=LAW_FIXED),
-    Param("predictor_cutoff", 20.0, "network-disturbance filter g_nw (rad/s), 4.21", 0.1, 1e4,
-          read_only=True, reason="the filter is discretised at start-up"),
-    Param("slave_nominal.mass", LM2070.mass_kg,
-          "slave nominal mass A_n (kg) scaling the slave command", 1e-3, 100.0,
-          read_only=True, reason="must equal the slave's nominal mass"),
-    Param("bilateral.position_weight", _B.position_weight, "C (1/s), 4.10", 0.0, 1e4),
-    Param("bilateral.position_rate", _B.position_rate, "K_q (1/s), 4.11", 0.0, 1e4),
-    Param("bilateral.force_damping", _B.force_damping, "K_y (1/s), 4.14", 0.0, 1e4),
-    Param("bilateral.force_gain", _B.force_gain, "K_f/K_e (1/kg), 4.16", 0.0, 1e4),
-    Param("motion.position_gain", _M.position_gain, "K_pos/A_n (1/s²) of 4.27", 0.0, 1e7),
-    Param("motion.velocity_gain", _M.velocity_gain, "K_vel/A_n (1/s) of 4.27", 0.0, 1e5),
-    Param("passivity", False, "time-domain passivity observer/controller at the operator port",
-          read_only=True, reason=LAW_FIXED),
-    Param("passivity.max_damping", 200.0, "largest damping the passivity controller adds "
-          "(N s/m)", 0.0, 1e5, read_only=True, reason=LAW_FIXED),
-    Param("rendering.model", "spring_damper", "contact model of the estimates (force_feedback "
-          "local; must match the estimator's)", choices=tuple(CONTACT_MODELS), read_only=True,
-          reason=RENDER_FIXED),
-    Param("rendering.smoothing", _R.smoothing_s, "time constant of the rendered-θ update (s)",
-          0.0, 10.0, read_only=True, reason=RENDER_FIXED),
-    Param("rendering.tank_initial", _R.tank_initial_j, "initial energy of the rendering tank "
-          "(J)", 0.0, 100.0, read_only=True, reason=RENDER_FIXED),
-    Param("rendering.tank_max", _R.tank_max_j, "capacity of the rendering tank (J)", 0.0,
-          100.0, read_only=True, reason=RENDER_FIXED),
-]
-
-
-def _bilateral(values: Mapping[str, Value]) -> BilateralGains:
-    return BilateralGains(**{
-        name: float(values[f"bilateral.{name}"])  # type: ignore[arg-type]
-        for name in ("position_weight", "position_rate", "force_damping", "force_gain")
-    })
-
-
-def _motion(values: Mapping[str, Value]) -> MotionGains:
-    return MotionGains(**{
-        name: float(values[f"motion.{name}"])  # type: ignore[arg-type]
-        for name in ("position_gain", "velocity_gain", "convergence_position",
-                     "convergence_velocity")
-    })
-
-
 class MasterNode(Node):
     """ROS adapter of `MasterController`."""
 
-    def __init__(self) -> None:
-        super().__init__(NODE_NAME)
+    def __init__(
+        self, context: Context | None = None, name: str = NODE_NAME,
+        namespace: str | None = None,
+    ) -> None:
+        super().__init__(name, context=context, namespace=namespace)
         self.params = p = Parameters(self, PARAMETERS, apply=self._apply)
         self._now = ros_clock(self)
         self.timing = LoopTiming(1.0 / p.get_float("rate_hz"))
-        dt, nominal, observers = site_config(p)
-        config = MasterConfig(
-            dt=dt,
-            nominal=nominal,
-            slave_nominal=replace(nominal, mass_kg=p.get_float("slave_nominal.mass")),
-            observers=observers,
-            mode=ControlMode(p.get_str("mode")),
-            predictor=p.get_bool("predictor"),
-            force_feedback=ForceFeedback(p.get_str("force_feedback")),
-            render_point=RenderPoint(p.get_str("render_point")),
-            bilateral=_bilateral(p.values),
-            motion=_motion(p.values),
-            predictor_cutoff_rad_s=p.get_float("predictor_cutoff"),
-            stale_timeout_s=p.get_float("stale_timeout"),
-            passivity=p.get_bool("passivity"),
-            passivity_max_damping_n_s_per_m=p.get_float("passivity.max_damping"),
-        )
-        self.renderer = (
-            EstimatedEnvironment(RenderingConfig(
-                model=p.get_str("rendering.model"),
-                smoothing_s=p.get_float("rendering.smoothing"),
-                tank_initial_j=p.get_float("rendering.tank_initial"),
-                tank_max_j=p.get_float("rendering.tank_max"),
-            ))
-            if config.force_feedback is ForceFeedback.LOCAL else None
-        )
+        config = master_config(p)
+        rendering = rendering_config(p)
+        self.renderer = EstimatedEnvironment(rendering) if rendering is not None else None
         self.controller = MasterController(config, self.renderer)
         self.joint = p.get_str("joint") or "master"
-        self.guard = StreamGuard()
         self.malformed_environment = 0
+        self.remote_received = 0
+        self.environment_received = 0
+        self.predictor_starts = 0
+        """Times the observer-predictor (re)started from the delayed slave state."""
         self.steps = 0
-        self._command_pub = self.create_publisher(
-            JointState, topics.MASTER_DEVICE_COMMAND, CONTROL_QOS)
-        self._state_pub = EvaluationPublisher(
-            self.create_publisher(JointState, topics.MASTER_STATE, CONTROL_QOS))
-        self._slave_command_pub = self.create_publisher(
-            JointState, topics.SLAVE_COMMAND, CONTROL_QOS)
-        self._prediction_pub = EvaluationPublisher(
-            self.create_publisher(JointState, SLAVE_PREDICTION, CONTROL_QOS))
-        self.create_subscription(
+        self._command_pub = EvaluationOutlet(self, JointState, topics.MASTER_DEVICE_COMMAND,
+                                             CONTROL_QOS)
+        self._state_pub = EvaluationOutlet(self, JointState, topics.MASTER_STATE, CONTROL_QOS)
+        self._slave_command_pub = Outlet(self, JointState, topics.SLAVE_COMMAND, CONTROL_QOS)
+        self._prediction_pub = EvaluationOutlet(self, JointState, SLAVE_PREDICTION, CONTROL_QOS)
+        self._device_sub: Subscription | None = self.create_subscription(
             JointState, topics.MASTER_DEVICE_STATE, self._on_device, CONTROL_QOS, raw=True)
         self.create_subscription(
             JointState, topics.REMOTE_SLAVE_STATE, self._on_slave_state, CONTROL_QOS,
             raw=True)
         self.create_subscription(
-            JointState, topics.REMOTE_ENVIRONMENT, self._on_environment, ENVIRONMENT_QOS)
-        self.safe_log = TransitionLog(self, "master")
-        self.output_guard = OutputGuard(self, "master")
-        Diagnostics(self, self.get_fully_qualified_name(), self.counters)
+            JointState, topics.REMOTE_ENVIRONMENT, self._on_environment, ENVIRONMENT_QOS,
+            raw=True)
+        self.diagnostics = Diagnostics(self, self.get_fully_qualified_name(), self.counters)
+        self.safe_log = TransitionLog(self, "master", self.diagnostics.publish)
+        self.output_guard = OutputGuard("master", self.get_logger().error)
 
     def _apply(self, changed: Mapping[str, Value]) -> None:
         c = self.controller
-        c.config = replace(c.config, bilateral=_bilateral(self.params.values),
-                           motion=_motion(self.params.values))
+        c.config = replace(c.config, bilateral=bilateral_gains(self.params.values),
+                           motion=motion_gains(self.params.values))
         if "stale_timeout" in changed:
             c.link.timeout_s = self.params.get_float("stale_timeout")
         self.get_logger().info(f"parameters changed: {dict(changed)}")
@@ -195,34 +109,62 @@ class MasterNode(Node):
             "output_faults": self.output_guard.faults,
             "safe": bool(self.safe_log.safe),
             "safe_transitions": self.safe_log.transitions,
-            "device_dropped_nonfinite": self.guard.dropped_nonfinite,
-            "device_dropped_out_of_order": self.guard.dropped_out_of_order,
-            "remote_dropped_nonfinite": c.link.dropped_nonfinite,
-            "remote_dropped_out_of_order": c.link.dropped_out_of_order,
+            "safe_reason": self.safe_log.reason,
+            "predictor_starts": self.predictor_starts,
+            **c.device_guard.counters("device_"),
+            "device_faulted": c.device_guard.faulted,
+            **c.link.counters("remote_"),
+            "remote_received": self.remote_received,
+            "remote_faulted": c.link.faulted,
+            "environment_received": self.environment_received,
             "environment_dropped": c.dropped_environment,
             "environment_malformed": self.malformed_environment,
             "environment_rejected": self.renderer.rejected if self.renderer else 0,
             **self.timing.summary(),
         }
 
+    def take_device_in_process(self) -> None:
+        """The device now calls `control` in this process: stop taking device/state."""
+        if self._device_sub is not None:
+            self.destroy_subscription(self._device_sub)
+            self._device_sub = None
+
     def _on_device(self, data: bytes) -> None:
-        sample = decode_or_nan(data)
-        if not self.guard.accept(sample):
+        try:
+            sample = decode_checked(data, self.joint)
+        except MalformedMessageError:
+            self.controller.device_guard.reject(Rejection.LAYOUT)
             return
-        self.timing.device(self._now(), sample.stamp)
-        out = self.controller.step(sample)
-        if out is None:
-            return
+        self.control(sample)
+
+    def control(self, sample: JointSample) -> float | None:
+        """One control period on a device sample; publishes the device command and the
+        slave command, returns the force command (N), None when the sample was dropped."""
+        now = self._now()
+        predictor = self.controller.predictor
+        started = predictor is not None and predictor.started
+        out = self.controller.step(sample, now)
+        if predictor is not None and predictor.started and not started:
+            self.predictor_starts += 1
+        if out is None:  # dropped by the device guard (counted there)
+            return None
+        self.timing.device(now, sample.stamp)
         self.steps += 1
         stamp = sample.stamp
         joint = self.joint
         command = out.slave_command
+        # In-process (composed with its device) the command goes to the device directly and
+        # is published only for observers and the recorder.
+        command_wanted = self._device_sub is not None or self._command_pub.wanted
         if not self.output_guard.ok(out.force_command_n, *(command[1:4] if command else ())):
+            if command_wanted:
+                self._command_pub.publish(encode_joint_state(
+                    JointSample(stamp, math.nan, math.nan, 0.0), joint))
+            return 0.0
+        u = out.force_command_n
+        if command_wanted:
             self._command_pub.publish(encode_joint_state(
-                JointSample(stamp, math.nan, math.nan, 0.0), joint))
-            return
-        self._command_pub.publish(encode_joint_state(
-            JointSample(stamp, math.nan, math.nan, out.force_command_n), joint))
+                JointSample(stamp, math.nan, math.nan, u), joint))
         if command is not None:
             self._slave_command_pub.publish(encode_joint_state(command, joint))
         if self._state_pub.wanted:
@@ -232,29 +174,40 @@ class MasterNode(Node):
                 JointSample(stamp, out.slave_position, out.slave_velocity, out.slave_force),
                 "slave"))
         if out.safe != self.safe_log.safe:
-            self.safe_log.update(out.safe, ": slave link stale, zero force, no slave command")
+            self.safe_log.update(out.safe, "slave link stale: zero force, no slave command")
+        return u
 
     def _on_slave_state(self, data: bytes) -> None:
-        sample, now = decode_or_nan(data), self._now()
+        self.remote_received += 1
+        try:
+            sample = decode_checked(data)
+        except MalformedMessageError:
+            self.controller.link.reject(Rejection.LAYOUT)
+            return
+        now = self._now()
         if self.controller.on_slave_state(sample, now):
             self.timing.remote(now, sample.stamp)
 
-    def _on_environment(self, msg: JointState) -> None:
+    def _on_environment(self, data: bytes) -> None:
+        self.environment_received += 1
         try:
-            estimate = from_environment_msg(msg)
+            estimate = decode_environment(data)
         except ValueError:
             self.malformed_environment += 1
             return
         self.controller.on_environment(estimate, self._now())
 
 
-def _build() -> tuple[Node, Wake | None]:
-    return MasterNode(), None
+def component(
+    session: Session, name: str = NODE_NAME, namespace: str | None = None
+) -> Component:
+    """The node on `session`'s context."""
+    return MasterNode(session.context, name, namespace), None
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Console script `teleop_master_node`."""
-    return run(NODE_NAME, _build, argv)
+    return run(NODE_NAME, lambda session: [component(session)], argv)
 
 
 if __name__ == "__main__":

@@ -3,11 +3,13 @@
 Publishes `device/state` (position m, velocity m/s, effort = applied force N) every device
 period and the ground truth (`/master/sim/operator_force` or `/slave/sim/environment_force`,
 WrenchStamped force.x in DESIGN's sign); subscribes `device/command` (effort = force command,
-N). The plant integrates at `sim_rate_hz` inside; the command is held between periods
-(zero-order hold) and replaced by zero force when none came for `command_timeout` (the device's
-safe state). A command is applied over the device period it arrived in, or `setpoint_latency`
-periods later (1 behaves like a CiA 402 drive, which applies a setpoint at the next SYNC).
-Non-finite or out-of-order commands are dropped and counted.
+N). The plant integrates at `sim_rate_hz` inside. What the device does with the commands is
+`teleop_sim.device_behaviour.DeviceBehaviour` (shared with the emulated CiA 402 drive): the
+command is held between periods (zero-order hold) and replaced by zero force when none came
+for `command_timeout` (the device's safe state); a command is applied over the device period
+it arrived in, or `setpoint_latency` periods later (1 behaves like a CiA 402 drive, which
+applies a setpoint at the next SYNC); non-finite or out-of-order commands are dropped and
+counted.
 
 Time (docs/nodes.md): in real time the node paces itself on the monotonic clock and stamps
 samples with the ROS time of its start plus k periods; with `publish_clock` it publishes
@@ -24,32 +26,27 @@ from __future__ import annotations
 import math
 import sys
 import time
-from collections import deque
 from collections.abc import Mapping, Sequence
 
 import numpy as np
 from geometry_msgs.msg import WrenchStamped
+from rclpy.context import Context
 from rclpy.node import Node
+from rclpy.subscription import Subscription
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
-from teleop_core.contract import CLOCK_QOS, CONTROL_QOS, EVENT_QOS, from_time, to_time
 from teleop_core.device import LM2070
-from teleop_core.node_runtime import (
-    Diagnostics,
-    EvaluationPublisher,
-    Param,
-    Parameters,
-    TransitionLog,
-    Value,
-    Wake,
-    decode_or_nan,
-    encode_joint_state,
-    encode_wrench,
-    now_s,
-    run,
-)
+from teleop_core.parameters import Param, Value
+from teleop_core.wire import decode_or_nan, encode_joint_state, encode_wrench
+from teleop_runtime.composition import DeviceController
+from teleop_runtime.contract import CLOCK_QOS, CONTROL_QOS, EVENT_QOS, from_time, now_s, to_time
+from teleop_runtime.diagnostics import Diagnostics, TransitionLog
+from teleop_runtime.outlet import EvaluationOutlet, Outlet
+from teleop_runtime.parameters import Parameters
+from teleop_runtime.session import Component, Session, run
 
 from teleop_core import topics
+from teleop_sim.device_behaviour import DeviceBehaviour
 from teleop_sim.environments import MATERIALS, Environment, scenario_environment
 from teleop_sim.operators import (
     REFERENCE_KINDS,
@@ -162,8 +159,11 @@ def _operator(p: Parameters, rng: np.random.Generator) -> Load:
 class SimNode(Node):
     """A simulated device site: the plant, its load and the device topics."""
 
-    def __init__(self) -> None:
-        super().__init__(NODE_NAME)
+    def __init__(
+        self, context: Context | None = None, name: str = NODE_NAME,
+        namespace: str | None = None,
+    ) -> None:
+        super().__init__(name, context=context, namespace=namespace)
         self.params = p = Parameters(self, PARAMETERS, validate=_validate, apply=self._apply)
         self.role = p.get_str("role")
         self.joint = p.get_str("joint") or self.role
@@ -182,37 +182,33 @@ class SimNode(Node):
         self.stepped = not self.publish_clock and bool(
             self.get_parameter("use_sim_time").value
         )
-        self._state_pub = self.create_publisher(
-            JointState, topics.MASTER_DEVICE_STATE if master else topics.SLAVE_DEVICE_STATE,
-            CONTROL_QOS,
+        self._state_pub = Outlet(
+            self, JointState,
+            topics.MASTER_DEVICE_STATE if master else topics.SLAVE_DEVICE_STATE, CONTROL_QOS,
         )
-        self._truth_pub = EvaluationPublisher(self.create_publisher(
-            WrenchStamped,
+        self._truth_pub = EvaluationOutlet(
+            self, WrenchStamped,
             topics.MASTER_SIM_OPERATOR_FORCE if master else topics.SLAVE_SIM_ENVIRONMENT_FORCE,
             EVENT_QOS,
-        ))
-        self._clock_pub = (
-            self.create_publisher(Clock, topics.CLOCK, CLOCK_QOS) if self.publish_clock else None
         )
-        self.create_subscription(
+        self._clock_pub = (
+            Outlet(self, Clock, topics.CLOCK, CLOCK_QOS) if self.publish_clock else None
+        )
+        self._command_sub: Subscription | None = self.create_subscription(
             JointState, topics.MASTER_DEVICE_COMMAND if master else topics.SLAVE_DEVICE_COMMAND,
             self._on_command, CONTROL_QOS, raw=True,
         )
+        self._controller: DeviceController | None = None
         if self.stepped:
             self.create_subscription(Clock, topics.CLOCK, self._on_clock, CLOCK_QOS)
         self.k = 0
         self.base: float | None = None
-        self.command = 0.0
-        self.command_stamp = -math.inf
-        self.command_arrival = -math.inf
-        self.commands = 0
-        self.dropped_nonfinite = 0
-        self.dropped_out_of_order = 0
+        self.behaviour = DeviceBehaviour(
+            command_timeout_s=p.get_float("command_timeout"),
+            setpoint_latency=p.get_int("setpoint_latency"))
+        """Command checks, hold, timeout and setpoint latency, on device time (the stamps)."""
         self.overruns = 0
         self.samples = 0
-        self._timeout = p.get_float("command_timeout")
-        self._setpoints = deque([0.0] * p.get_int("setpoint_latency"))
-        """Forces latched at the last `setpoint_latency` ticks, oldest first."""
         self._epoch = p.get_float("epoch")
         self._wall_period = self.dt / p.get_float("time_scale")
         self._next_wall = math.nan
@@ -221,7 +217,7 @@ class SimNode(Node):
 
     def _apply(self, changed: Mapping[str, Value]) -> None:
         if "command_timeout" in changed:
-            self._timeout = self.params.get_float("command_timeout")
+            self.behaviour.command_timeout_s = self.params.get_float("command_timeout")
         if "time_scale" in changed:
             self._wall_period = self.dt / self.params.get_float("time_scale")
         if "epoch" in changed:
@@ -234,10 +230,11 @@ class SimNode(Node):
 
     def counters(self) -> dict[str, float | int | str | bool]:
         """What /diagnostics reports."""
+        b = self.behaviour
         return {
-            "samples": self.samples, "overruns": self.overruns, "commands": self.commands,
-            "dropped_nonfinite": self.dropped_nonfinite,
-            "dropped_out_of_order": self.dropped_out_of_order,
+            "samples": self.samples, "overruns": self.overruns, "commands": b.commands,
+            "dropped_nonfinite": b.dropped_nonfinite,
+            "dropped_out_of_order": b.dropped_out_of_order,
             "zero_force": bool(self._safe_log.safe), "stamp": self.stamp,
         }
 
@@ -246,18 +243,23 @@ class SimNode(Node):
         """Stamp of the current device period (s); NaN before the first."""
         return math.nan if self.base is None else self.base + self.k * self.dt
 
+    def attach_controller(self, controller: DeviceController) -> None:
+        """Serve `controller` in this process: each device period calls its `control` with
+        the new state and applies the force it returns, as a command that arrived in that
+        period (device/command is no longer taken from DDS)."""
+        controller.take_device_in_process()
+        if self._command_sub is not None:
+            self.destroy_subscription(self._command_sub)
+            self._command_sub = None
+        self._controller = controller
+
     def _on_command(self, data: bytes) -> None:
         command = decode_or_nan(data)
-        if not (math.isfinite(command.effort) and math.isfinite(command.stamp)):
-            self.dropped_nonfinite += 1
-            return
-        if command.stamp < self.command_stamp:
-            self.dropped_out_of_order += 1
-            return
-        self.command = command.effort
-        self.command_stamp = command.stamp
-        self.command_arrival = self.stamp
-        self.commands += 1
+        self._take_command(command.stamp, command.effort)
+
+    def _take_command(self, stamp: float, effort: float) -> None:
+        """A command that arrived in the current device period: checked, then held."""
+        self.behaviour.take(stamp, effort, self.stamp)
 
     def _start(self, base: float) -> None:
         self.base = base
@@ -266,13 +268,11 @@ class SimNode(Node):
     def _tick(self, periods: int) -> None:
         """Advance `periods` device periods under the held command, publish the new state."""
         assert self.base is not None
-        fresh = self.stamp - self.command_arrival <= self._timeout
-        self._safe_log.update(not fresh, f": no command for {self._timeout:g} s, zero force")
-        force = self.command if fresh else 0.0
-        setpoints = self._setpoints
-        if setpoints:
-            setpoints.append(force)
-            force = setpoints.popleft()
+        behaviour = self.behaviour
+        force = behaviour.period(self.stamp)
+        self._safe_log.update(
+            behaviour.zero_force,
+            f"no command for {behaviour.command_timeout_s:g} s: zero force")
         reading = self.device.advance(force, periods * self.dt)
         self.k += periods
         self.overruns += periods - 1
@@ -281,11 +281,16 @@ class SimNode(Node):
         if self._clock_pub is not None:
             clock = Clock()
             clock.clock = to_time(stamp)
-            self._clock_pub.publish(clock)
-        self._state_pub.publish(
-            encode_joint_state(reading.sample._replace(stamp=stamp), self.joint))
+            self._clock_pub.publish_message(clock)
+        sample = reading.sample._replace(stamp=stamp)
+        self._state_pub.publish(encode_joint_state(sample, self.joint))
         if self._truth_pub.wanted:
             self._truth_pub.publish(encode_wrench(stamp, reading.external_force_n, self.joint))
+        controller = self._controller
+        if controller is not None:
+            command = controller.control(sample)
+            if command is not None:
+                self._take_command(stamp, command)
 
     def _on_clock(self, msg: Clock) -> None:
         t = from_time(msg.clock)
@@ -312,14 +317,17 @@ class SimNode(Node):
         return self._next_wall - time.perf_counter()
 
 
-def _build() -> tuple[Node, Wake | None]:
-    node = SimNode()
+def component(
+    session: Session, name: str = NODE_NAME, namespace: str | None = None
+) -> Component:
+    """The node on `session`'s context, with its paced work."""
+    node = SimNode(session.context, name, namespace)
     return node, node.wake
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Console script `teleop_sim_node`."""
-    return run(NODE_NAME, _build, argv)
+    return run(NODE_NAME, lambda session: [component(session)], argv)
 
 
 if __name__ == "__main__":

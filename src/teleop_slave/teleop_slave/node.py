@@ -16,83 +16,57 @@ from __future__ import annotations
 
 import math
 import sys
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import replace
 
+from rclpy.context import Context
 from rclpy.node import Node
+from rclpy.subscription import Subscription
 from sensor_msgs.msg import JointState
-from teleop_core.contract import CONTROL_QOS
-from teleop_core.control.bilateral import MotionGains
-from teleop_core.node_runtime import (
-    Diagnostics,
-    LoopTiming,
-    OutputGuard,
-    Param,
-    Parameters,
-    StreamGuard,
-    TransitionLog,
-    Value,
-    Wake,
-    decode_or_nan,
-    encode_joint_state,
-    ros_clock,
-    run,
-    site_config,
-    site_parameters,
-)
+from teleop_core.guards import Rejection
+from teleop_core.loop import LoopTiming, OutputGuard
+from teleop_core.parameters import Value
 from teleop_core.samples import JointSample
+from teleop_core.wire import MalformedMessageError, encode_joint_state
+from teleop_core.wire.checked import decode_checked
+from teleop_runtime.contract import CONTROL_QOS, ros_clock
+from teleop_runtime.diagnostics import Diagnostics, TransitionLog
+from teleop_runtime.outlet import EvaluationOutlet, Outlet
+from teleop_runtime.parameters import Parameters
+from teleop_runtime.session import Component, Session, run
 
 from teleop_core import topics
-from teleop_slave.controller import SlaveConfig, SlaveController
+from teleop_slave.config import PARAMETERS, slave_config
+from teleop_slave.controller import SlaveController
 
 NODE_NAME = "teleop_slave_node"
-
-_DEFAULT = SlaveConfig(dt=1e-3)
-
-PARAMETERS: list[Param] = [
-    *site_parameters(),
-    Param("hold_stiffness", _DEFAULT.hold_stiffness, "safe-state position gain (1/s²)",
-          0.0, 1e6),
-    Param("hold_damping", _DEFAULT.hold_damping, "safe-state velocity gain (1/s)", 0.0, 1e4),
-    Param("hold_force_limit", _DEFAULT.hold_force_limit_n, "safe-state force bound (N)",
-          0.0, 1e3),
-]
-
 
 class SlaveNode(Node):
     """ROS adapter of `SlaveController`."""
 
-    def __init__(self) -> None:
-        super().__init__(NODE_NAME)
+    def __init__(
+        self, context: Context | None = None, name: str = NODE_NAME,
+        namespace: str | None = None,
+    ) -> None:
+        super().__init__(name, context=context, namespace=namespace)
         self.params = p = Parameters(self, PARAMETERS, apply=self._apply)
         self._now = ros_clock(self)
         self.timing = LoopTiming(1.0 / p.get_float("rate_hz"))
-        dt, nominal, observers = site_config(p)
-        convergence = replace(
-            MotionGains(),
-            convergence_position=p.get_float("motion.convergence_position"),
-            convergence_velocity=p.get_float("motion.convergence_velocity"),
-        )
-        self.controller = SlaveController(SlaveConfig(
-            dt=dt, nominal=nominal, observers=observers, convergence=convergence,
-            stale_timeout_s=p.get_float("stale_timeout"),
-            hold_stiffness=p.get_float("hold_stiffness"),
-            hold_damping=p.get_float("hold_damping"),
-            hold_force_limit_n=p.get_float("hold_force_limit"),
-        ))
+        self.controller = SlaveController(slave_config(p))
         self.joint = p.get_str("joint") or "slave"
-        self.guard = StreamGuard()
         self.steps = 0
-        self._command_pub = self.create_publisher(
-            JointState, topics.SLAVE_DEVICE_COMMAND, CONTROL_QOS)
-        self._state_pub = self.create_publisher(JointState, topics.SLAVE_STATE, CONTROL_QOS)
-        self.create_subscription(
+        self.remote_received = 0
+        self._command_pub = EvaluationOutlet(self, JointState, topics.SLAVE_DEVICE_COMMAND,
+                                             CONTROL_QOS)
+        self._state_pub = Outlet(self, JointState, topics.SLAVE_STATE, CONTROL_QOS)
+        self._device_sub: Subscription | None = self.create_subscription(
             JointState, topics.SLAVE_DEVICE_STATE, self._on_device, CONTROL_QOS, raw=True)
+        self._state_listeners: list[Callable[[JointSample], None]] = []
         self.create_subscription(
             JointState, topics.REMOTE_SLAVE_COMMAND, self._on_command, CONTROL_QOS, raw=True)
-        self.safe_log = TransitionLog(self, "slave")
-        self.output_guard = OutputGuard(self, "slave")
-        Diagnostics(self, self.get_fully_qualified_name(), self.counters)
+        self.diagnostics = Diagnostics(self, self.get_fully_qualified_name(), self.counters)
+        self.safe_log = TransitionLog(self, "slave", self.diagnostics.publish)
+        self.output_guard = OutputGuard("slave", self.get_logger().error)
 
     def _apply(self, changed: Mapping[str, Value]) -> None:
         c = self.controller
@@ -115,43 +89,77 @@ class SlaveNode(Node):
             "output_faults": self.output_guard.faults,
             "safe": bool(self.safe_log.safe),
             "safe_transitions": self.safe_log.transitions,
-            "device_dropped_nonfinite": self.guard.dropped_nonfinite,
-            "device_dropped_out_of_order": self.guard.dropped_out_of_order,
-            "remote_dropped_nonfinite": c.link.dropped_nonfinite,
-            "remote_dropped_out_of_order": c.link.dropped_out_of_order,
+            "safe_reason": self.safe_log.reason,
+            **c.device_guard.counters("device_"),
+            "device_faulted": c.device_guard.faulted,
+            **c.link.counters("remote_"),
+            "remote_received": self.remote_received,
+            "remote_faulted": c.link.faulted,
             **self.timing.summary(),
         }
 
+    def take_device_in_process(self) -> None:
+        """The device now calls `control` in this process: stop taking device/state."""
+        if self._device_sub is not None:
+            self.destroy_subscription(self._device_sub)
+            self._device_sub = None
+
+    def add_state_listener(self, listener: Callable[[JointSample], None]) -> None:
+        """Hand every published /slave/state sample to `listener` too (in-process)."""
+        self._state_listeners.append(listener)
+
     def _on_device(self, data: bytes) -> None:
-        sample = decode_or_nan(data)
-        if not self.guard.accept(sample):
+        try:
+            sample = decode_checked(data, self.joint)
+        except MalformedMessageError:
+            self.controller.device_guard.reject(Rejection.LAYOUT)
             return
-        self.timing.device(self._now(), sample.stamp)
-        out = self.controller.step(sample)
-        if out is None:
-            return
+        self.control(sample)
+
+    def control(self, sample: JointSample) -> float | None:
+        """One control period on a device sample; publishes the device command and
+        /slave/state, returns the force command (N), None when the sample was dropped."""
+        now = self._now()
+        out = self.controller.step(sample, now)
+        if out is None:  # dropped by the device guard (counted there)
+            return None
+        self.timing.device(now, sample.stamp)
         self.steps += 1
         joint = self.joint
         u = out.force_command_n if self.output_guard.ok(out.force_command_n) else 0.0
-        self._command_pub.publish(encode_joint_state(
-            JointSample(sample.stamp, math.nan, math.nan, u), joint))
+        if self._device_sub is not None or self._command_pub.wanted:
+            # In-process the command goes to the device directly: published for observers.
+            self._command_pub.publish(encode_joint_state(
+                JointSample(sample.stamp, math.nan, math.nan, u), joint))
         self._state_pub.publish(encode_joint_state(out.state, joint))
+        for listener in self._state_listeners:
+            listener(out.state)
         if out.safe != self.safe_log.safe:
-            self.safe_log.update(out.safe, ": command link stale, holding position")
+            self.safe_log.update(out.safe, "command link stale: holding position")
+        return u
 
     def _on_command(self, data: bytes) -> None:
-        sample, now = decode_or_nan(data), self._now()
+        self.remote_received += 1
+        try:
+            sample = decode_checked(data)
+        except MalformedMessageError:
+            self.controller.link.reject(Rejection.LAYOUT)
+            return
+        now = self._now()
         if self.controller.on_command(sample, now):
             self.timing.remote(now, sample.stamp)
 
 
-def _build() -> tuple[Node, Wake | None]:
-    return SlaveNode(), None
+def component(
+    session: Session, name: str = NODE_NAME, namespace: str | None = None
+) -> Component:
+    """The node on `session`'s context."""
+    return SlaveNode(session.context, name, namespace), None
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Console script `teleop_slave_node`."""
-    return run(NODE_NAME, _build, argv)
+    return run(NODE_NAME, lambda session: [component(session)], argv)
 
 
 if __name__ == "__main__":

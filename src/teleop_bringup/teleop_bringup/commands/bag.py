@@ -68,8 +68,9 @@ def _domain(parser: argparse.ArgumentParser) -> None:
 
 
 def _record(args: argparse.Namespace) -> int:
+    from teleop_runtime.session import stop_on_signals
+
     from teleop_bringup.bag_tools import record
-    from teleop_bringup.graph import stop_on_signals
 
     summary = record(
         args.out,
@@ -85,8 +86,9 @@ def _record(args: argparse.Namespace) -> int:
 
 
 def _play(args: argparse.Namespace) -> int:
+    from teleop_runtime.session import stop_on_signals
+
     from teleop_bringup.bag_tools import DEFAULT_CLOCK_HZ, parse_remaps, play
-    from teleop_bringup.graph import stop_on_signals
 
     clock_hz: float | None
     if args.clock is False:

@@ -33,15 +33,11 @@ JOINT_TOPICS = (
     "/master/device/state", "/master/device/command", "/master/slave_prediction",
     "/slave/state", "/slave/device/command",
 )
-"""The 1 kHz streams the metrics and the figure need: on two cores the recorder keeps up with
-these, not with every topic. The slave's position and velocity come from /slave/state (the
-device sample the controller used); the master's RFOB force f_m is not recorded (no metric or
-figure uses it: NaN)."""
+"""The 1 kHz streams the metrics and the figure need (every topic is recorded). The slave's
+position and velocity come from /slave/state (the device sample the controller used)."""
 WRENCH_TOPICS = ("/master/sim/operator_force", "/slave/sim/environment_force")
 ENVIRONMENT_TOPIC = "/slave/environment"
 REMOTE_ENVIRONMENT_TOPIC = "/master/remote/environment"
-RECORD_TOPICS = (*JOINT_TOPICS, *WRENCH_TOPICS, ENVIRONMENT_TOPIC, REMOTE_ENVIRONMENT_TOPIC,
-                 "/channel/statistics", "/diagnostics")
 SCENARIO_KEYS = {
     "/master/sim": ("amplitude", "frequency", "motion_start", "reference", "seed"),
     "/slave/sim": ("material", "contact_position", "contact_start"),
@@ -64,9 +60,8 @@ hole, a stall of the recorder or of the whole graph, is not."""
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Arguments of `teleop demo`."""
     parser.add_argument("--realtime", action="store_true",
-                        help="run the graph under SCHED_FIFO where permitted: tighter timing, but "
-                             "on two cores the (normal-priority) recorder then starves and the "
-                             "recording, hence the live metrics, are incomplete")
+                        help="run the graph under SCHED_FIFO where permitted (the default graph "
+                             "is sized for normal scheduling; this only adds margin)")
     parser.add_argument("--out", type=Path, default=Path("out/demo"),
                         help="output folder: bag/, metrics.json, responses.png "
                              "(default: out/demo)")
@@ -205,6 +200,7 @@ def run(args: argparse.Namespace) -> int:
     import time
 
     from teleop_core.errors import ConfigError
+    from teleop_runtime.session import stop_on_signals
 
     from teleop_bringup.experiment import export
     from teleop_bringup.experiment.metrics import compute_metrics
@@ -215,7 +211,6 @@ def run(args: argparse.Namespace) -> int:
         NodeFailedError,
         load_config,
         observe,
-        stop_on_signals,
         watch,
     )
 
@@ -232,7 +227,7 @@ def run(args: argparse.Namespace) -> int:
         shutil.rmtree(bag)  # the previous demo's recording: a rerun replaces it
     args.out.mkdir(parents=True, exist_ok=True)
     graph = Graph(config, domain_id=args.domain_id, run_dir=args.out / "logs", record=bag,
-                  record_topics=RECORD_TOPICS, realtime=args.realtime, stop=stop_on_signals())
+                  realtime=args.realtime, stop=stop_on_signals())
     print(f"teleop demo: starting the {config.name} graph ({config.description})", flush=True)
     for note in graph.notes:
         print(f"teleop demo: note: {note}", file=sys.stderr)

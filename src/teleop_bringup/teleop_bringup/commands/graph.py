@@ -31,6 +31,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "folder, kept only when something failed)")
     parser.add_argument("--timeout", type=float, default=30.0, metavar="S",
                         help="how long to wait for the graph to connect (default 30)")
+    parser.add_argument("--layout", choices=("composed", "per-node"), default="composed",
+                        help="processes as the config composes them (default), or one "
+                             "process per node")
+    parser.add_argument("--recorder", choices=("composed", "process"), default="composed",
+                        help="with --record: every process records what it publishes and the "
+                             "parts are merged (default), or a `teleop bag record` process "
+                             "subscribes to everything")
     parser.add_argument("--list", action="store_true", help="list the configs and exit")
     parser.set_defaults(run=run)
 
@@ -72,12 +79,14 @@ def _short(value: str) -> str:
 
 def run(args: argparse.Namespace) -> int:
     """Start the graph, run it, stop it; status 1 when a node failed."""
+    from teleop_core.errors import StopRequested
+    from teleop_runtime.session import stop_on_signals
+
     from teleop_bringup.graph import (
         Graph,
         NodeFailedError,
         list_configs,
         load_config,
-        stop_on_signals,
         watch,
     )
 
@@ -88,7 +97,8 @@ def run(args: argparse.Namespace) -> int:
     config = load_config(args.config)
     overrides = parse_assignments(args.assignments)
     graph = Graph(config, domain_id=args.domain_id, overrides=overrides, run_dir=args.logs,
-                  record=args.record, stop=stop_on_signals())
+                  record=args.record, stop=stop_on_signals(), layout=args.layout,
+                  recorder=args.recorder)
     for note in graph.notes:
         print(f"teleop graph: note: {note}", file=sys.stderr)
     try:
@@ -105,7 +115,7 @@ def run(args: argparse.Namespace) -> int:
                         graph.run(3600.0)
                 else:
                     graph.run(args.duration)
-            except KeyboardInterrupt:
+            except StopRequested:
                 print("teleop graph: stopping", file=sys.stderr, flush=True)
             print("status:")
             print_status(statuses)

@@ -8,11 +8,12 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 from teleop_bringup.experiment.figures import response_figure
 from teleop_bringup.experiment.runner import Recording
-from teleop_core.bag.writer import BagWriter
+from teleop_core.bag.writer import JOINT_STATE, WRENCH_STAMPED, BagWriter
 from teleop_core.errors import ConfigError
-from teleop_core.samples import JointSample
+from teleop_core.wire import JointArrays, encode_joint_arrays, encode_wrench_arrays, stamps_to_ns
 
 from teleop_core import topics
 
@@ -32,32 +33,61 @@ def write_bag(rec: Recording, path: Path, rate_hz: float) -> Path:
 
     Offline there is no transport, so the channel's delayed copies (`/…/remote/…`) are not
     recorded; the echo stamps in `/slave/state` say which master period each sample answers.
+    The periods are written in numpy chunks (`teleop_core.wire` array path), one message per
+    topic and period in the order of `_PERIOD_TOPICS`, at log time = stamp.
     """
     s = rec.signals
     stride = max(1, round(1.0 / (rate_hz * rec.setup.dt)))
-    columns = {name: s[name][::stride].tolist() for name in s}
+    c = {name: s[name][::stride] for name in _COLUMNS}
+    t = c["t"]
+    nan = np.full(len(t), math.nan)
+
+    def joints(position: Array, velocity: Array, effort: Array, echo: Array = nan) -> JointArrays:
+        return JointArrays(t, position, velocity, effort, echo)
+
+    messages = {
+        topics.MASTER_DEVICE_STATE: encode_joint_arrays(
+            joints(c["q_m"], c["v_m"], c["u_m"]), "master"),
+        topics.MASTER_DEVICE_COMMAND: encode_joint_arrays(joints(nan, nan, c["u_m"]), "master"),
+        topics.MASTER_STATE: encode_joint_arrays(joints(c["q_m"], c["v_m"], c["f_m"]), "master"),
+        topics.SLAVE_DEVICE_STATE: encode_joint_arrays(
+            joints(c["q_s"], c["v_s"], c["u_s"]), "slave"),
+        topics.SLAVE_DEVICE_COMMAND: encode_joint_arrays(joints(nan, nan, c["u_s"]), "slave"),
+        topics.SLAVE_STATE: encode_joint_arrays(
+            joints(c["q_s"], c["v_s"], c["f_s"], c["echo"]), "slave"),
+        topics.MASTER_SIM_OPERATOR_FORCE: encode_wrench_arrays(t, c["f_operator"]),
+        topics.SLAVE_SIM_ENVIRONMENT_FORCE: encode_wrench_arrays(t, c["f_environment"]),
+    }
+    ns = stamps_to_ns(t)
     with BagWriter(path, overwrite=True) as bag:
-        for k, stamp in enumerate(columns["t"]):
-            q_m, v_m, q_s, v_s = (columns[n][k] for n in ("q_m", "v_m", "q_s", "v_s"))
-            u_m, u_s, echo = columns["u_m"][k], columns["u_s"][k], columns["echo"][k]
-            bag.write_joint_sample(topics.MASTER_DEVICE_STATE, JointSample(stamp, q_m, v_m, u_m),
-                                   "master")
-            bag.write_joint_sample(topics.MASTER_DEVICE_COMMAND,
-                                   JointSample(stamp, math.nan, math.nan, u_m), "master")
-            bag.write_joint_sample(topics.MASTER_STATE,
-                                   JointSample(stamp, q_m, v_m, columns["f_m"][k]), "master")
-            bag.write_joint_sample(topics.SLAVE_DEVICE_STATE, JointSample(stamp, q_s, v_s, u_s),
-                                   "slave")
-            bag.write_joint_sample(topics.SLAVE_DEVICE_COMMAND,
-                                   JointSample(stamp, math.nan, math.nan, u_s), "slave")
-            bag.write_joint_sample(topics.SLAVE_STATE,
-                                   JointSample(stamp, q_s, v_s, columns["f_s"][k], echo), "slave")
-            bag.write_wrench(topics.MASTER_SIM_OPERATOR_FORCE, stamp, columns["f_operator"][k])
-            bag.write_wrench(topics.SLAVE_SIM_ENVIRONMENT_FORCE, stamp,
-                             columns["f_environment"][k])
+        if len(ns):
+            # The first period one message at a time, each topic declared right before its
+            # first message (as the typed helpers declare them): the file is then byte for
+            # byte the one that writing every message singly gives.
+            for topic, msgtype, qos in _PERIOD_TOPICS:
+                bag.add_topic(topic, msgtype, qos)
+                bag.write_raw(topic, int(ns[0]), messages[topic].message(0))
+            bag.write_interleaved(ns[1:], [(topic, messages[topic].part(1))
+                                           for topic, _, _ in _PERIOD_TOPICS])
         for estimate in rec.estimates:
             bag.write_environment(topics.SLAVE_ENVIRONMENT, estimate)
     return path
+
+
+Array = npt.NDArray[np.float64]
+_COLUMNS = ("t", "q_m", "v_m", "u_m", "f_m", "q_s", "v_s", "u_s", "f_s", "echo", "f_operator",
+            "f_environment")
+_PERIOD_TOPICS = (
+    (topics.MASTER_DEVICE_STATE, JOINT_STATE, "control"),
+    (topics.MASTER_DEVICE_COMMAND, JOINT_STATE, "control"),
+    (topics.MASTER_STATE, JOINT_STATE, "control"),
+    (topics.SLAVE_DEVICE_STATE, JOINT_STATE, "control"),
+    (topics.SLAVE_DEVICE_COMMAND, JOINT_STATE, "control"),
+    (topics.SLAVE_STATE, JOINT_STATE, "control"),
+    (topics.MASTER_SIM_OPERATOR_FORCE, WRENCH_STAMPED, "event"),
+    (topics.SLAVE_SIM_ENVIRONMENT_FORCE, WRENCH_STAMPED, "event"),
+)
+"""The topics written once per logged period: (topic, type, offered QoS), in write order."""
 
 
 def summary(metrics: dict[str, Any]) -> str:

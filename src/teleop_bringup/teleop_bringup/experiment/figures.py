@@ -4,24 +4,42 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt
 import numpy as np
 from teleop_bringup.experiment.metrics import paired_master
 from teleop_bringup.experiment.runner import Recording
+
+PLOT_BUCKETS = 1500
+"""Points per curve drawn: a curve of more samples is drawn as the minimum and maximum of
+each of this many buckets (its envelope: no spike is lost), about two per pixel column."""
+
+
+def _envelope(t: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(t, y) thinned to the per-bucket minimum and maximum, in time order."""
+    n = len(t) // PLOT_BUCKETS
+    if n < 2:
+        return t, y
+    size = n * PLOT_BUCKETS
+    tb, yb = t[:size].reshape(PLOT_BUCKETS, n), y[:size].reshape(PLOT_BUCKETS, n)
+    with np.errstate(invalid="ignore"):
+        lo, hi = np.nanargmin(np.where(np.isnan(yb), np.inf, yb), axis=1), np.nanargmax(
+            np.where(np.isnan(yb), -np.inf, yb), axis=1)
+    rows = np.arange(PLOT_BUCKETS)
+    first, second = np.minimum(lo, hi), np.maximum(lo, hi)
+    tt = np.column_stack((tb[rows, first], tb[rows, second])).ravel()
+    yy = np.column_stack((yb[rows, first], yb[rows, second])).ravel()
+    return np.concatenate((tt, t[size:])), np.concatenate((yy, y[size:]))
 
 
 def _row(axes: np.ndarray, t: np.ndarray, curves: list[tuple[np.ndarray, str]],
          error: np.ndarray, title: str, unit: str, scale: float) -> None:
     left, right = axes
     for y, label in curves:
-        left.plot(t, y * scale, label=label, linewidth=1.0)
+        left.plot(*_envelope(t, y * scale), label=label, linewidth=1.0)
     left.set_title(f"{title} response")
     left.set_ylabel(unit)
-    left.legend(loc="best", fontsize=8)
-    right.plot(t, error * scale, color="tab:red", linewidth=1.0)
+    # A fixed place: "best" searches the whole 45 000-point curves, twice per draw.
+    left.legend(loc="upper left", fontsize=8)
+    right.plot(*_envelope(t, error * scale), color="tab:red", linewidth=1.0)
     right.set_title(f"{title} response error")
     right.set_ylabel(unit)
     for ax in axes:
@@ -30,6 +48,12 @@ def _row(axes: np.ndarray, t: np.ndarray, curves: list[tuple[np.ndarray, str]],
 
 def response_figure(rec: Recording, path: Path) -> Path:
     """Force, position and velocity responses with their errors, paired across the delay."""
+    # matplotlib (most of a second to import) is loaded by the first figure drawn, not with the
+    # module, so that runs which draw nothing never import it.
+    import matplotlib  # noqa: PLC0415 - deferred until a figure is drawn (see above)
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt  # noqa: PLC0415 - deferred until a figure is drawn
     t = rec["t"]
     q_m, _ = paired_master(rec, "q_m")
     v_m, _ = paired_master(rec, "v_m")
@@ -48,7 +72,9 @@ def response_figure(rec: Recording, path: Path) -> Path:
     for ax in axes[2]:
         ax.set_xlabel("time (s)")
     fig.suptitle(rec.setup.scenario)
-    fig.tight_layout()
+    # Fixed margins: `tight_layout` measures every tick label's extent (a second per figure).
+    fig.subplots_adjust(left=0.06, right=0.985, bottom=0.06, top=0.93, wspace=0.16,
+                        hspace=0.22)
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path

@@ -11,10 +11,16 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass, fields, replace
-from typing import Any
+from dataclasses import dataclass, fields
 
 import numpy as np
+from teleop_bringup.experiment.node_parameters import (
+    ESTIMATOR,
+    MASTER,
+    SLAVE,
+    node_parameters,
+    node_values,
+)
 from teleop_bringup.experiment.runner import Setup
 from teleop_bringup.experiment.settings import (
     Setting,
@@ -33,15 +39,16 @@ from teleop_core.estimation.detection import DEFAULT_THRESHOLD_N
 from teleop_core.estimation.estimator import (
     STANDSTILL_SPEED_M_S,
     EnvironmentEstimator,
-    make_environment_estimator,
 )
 from teleop_core.estimation.rls import ESTIMATORS
 from teleop_core.samples import EnvironmentEstimate, JointSample
-from teleop_core.site import ObserverConfig
+from teleop_core.site import STALE_TIMEOUT_S
+from teleop_estimator.config import environment_estimator
+from teleop_master.config import master_config as build_master_config
+from teleop_master.config import rendering_config
 from teleop_master.controller import (
     ControlMode,
     ForceFeedback,
-    MasterConfig,
     MasterController,
     RenderPoint,
 )
@@ -56,7 +63,8 @@ from teleop_sim.operators import (
 )
 from teleop_sim.plant import LinearMotor
 from teleop_sim.site import SimulatedDevice
-from teleop_slave.controller import SlaveConfig, SlaveController
+from teleop_slave.config import slave_config
+from teleop_slave.controller import SlaveController
 
 RENDERING_SOURCES = ("estimate", "ground_truth")
 """`rendering.source`: the slave's estimate through the backward path, or the true material."""
@@ -106,7 +114,7 @@ SETTINGS = SettingTable(
         Setting("dob_cutoff", 1000.0, "DOB bandwidth g (rad/s)", 1.0, 1e4),
         Setting("rfob_cutoff", 500.0, "RFOB bandwidth g_r (rad/s)", 1.0, 1e4),
         Setting("predictor_cutoff", 20.0, "network-disturbance filter g_nw (rad/s)", 0.1, 1e4),
-        Setting("stale_timeout", 0.05, "link watchdog on both sites (s)", 0.001, 10.0),
+        Setting("stale_timeout", STALE_TIMEOUT_S, "link watchdog on both sites (s)", 0.001, 10.0),
         Setting("passivity", False, "time-domain passivity observer/controller on the master"),
         Setting("estimator.model", "spring_damper", "contact model fitted at the slave and "
                 "rendered at the master", choices=tuple(CONTACT_MODELS)),
@@ -223,31 +231,10 @@ def scenario(name: str) -> Scenario:
         raise ConfigError(f"unknown scenario {name!r}; known: {', '.join(SCENARIOS)}") from None
 
 
-def _gains(
-    cls: type[BilateralGains] | type[MotionGains], prefix: str, values: Mapping[str, Value]
-) -> Any:
-    return cls(**{f.name: float(values[f"{prefix}.{f.name}"]) for f in fields(cls)})
-
-
 def _reference(values: Mapping[str, Value], rng: np.random.Generator) -> Reference:
     """The operator's intended motion, starting at rest at 0 (before the Delayed shift)."""
     return operator_reference(str(values["reference"]), float(values["amplitude"]),
                               float(values["frequency"]), float(values["duration"]), rng)
-
-
-def _estimator(values: Mapping[str, Value], observers: ObserverConfig) -> EnvironmentEstimator:
-    window = int(values["estimator.window"])
-    return make_environment_estimator(
-        str(values["estimator.model"]),
-        str(values["estimator.estimator"]),
-        forgetting=float(values["estimator.forgetting"]),
-        directional_forgetting=bool(values["estimator.directional_forgetting"]),
-        window=window or None,
-        contact_threshold_n=float(values["estimator.contact_threshold"]),
-        force_lag_rad_s=observers.rfob_cutoff_rad_s if values["estimator.force_lag"] else None,
-        contact_latch=str(values["estimator.contact_latch"]),
-        standstill_speed_m_s=float(values["estimator.standstill_speed"]),
-    )
 
 
 def _environment(values: Mapping[str, Value]) -> Environment:
@@ -301,16 +288,12 @@ def build_teleoperation(name: str, values: Mapping[str, Value]) -> Setup:
     slave_device = SimulatedDevice(
         LinearMotor(LM2070, rate_hz=SIM_RATE_HZ, rng=rngs[1]), _environment(values)
     )
-    observers = ObserverConfig(
-        dob_cutoff_rad_s=float(values["dob_cutoff"]),
-        rfob_cutoff_rad_s=float(values["rfob_cutoff"]),
-    )
-    motion: MotionGains = _gains(MotionGains, "motion", values)
-    predictor = bool(values["predictor"])
-    if not predictor:
-        # The convergence terms belong to the observer-predictor structure (4.25/4.26).
-        motion = replace(motion, convergence_position=0.0, convergence_velocity=0.0)
-    feedback = ForceFeedback(str(values["force_feedback"]))
+    # The controllers, the estimator and the rendering are built from the nodes' parameters
+    # through the nodes' own builders (one configuration source per role).
+    params = node_parameters(values)
+    master_values = node_values(params, MASTER)
+    master_config = build_master_config(master_values)
+    feedback = master_config.force_feedback
     estimator: EnvironmentEstimator | None = None
     environment_line: DelayLine[EnvironmentEstimate] | None = None
     renderer: EstimatedEnvironment | None = None
@@ -319,34 +302,15 @@ def build_teleoperation(name: str, values: Mapping[str, Value]) -> Setup:
         config, truth = _ground_truth(values)
         renderer = EstimatedEnvironment(config)
     elif feedback is ForceFeedback.LOCAL:
-        estimator = _estimator(values, observers)
+        estimator = environment_estimator(node_values(params, ESTIMATOR))
         environment_line = DelayLine(build_delay_model(network_spec(values, "backward")), rngs[5])
-        renderer = EstimatedEnvironment(
-            RenderingConfig(model=str(values["estimator.model"]),
-                            smoothing_s=float(values["rendering.smoothing"]))
-        )
-    master = MasterController(
-        MasterConfig(
-            dt=dt,
-            observers=observers,
-            mode=ControlMode(str(values["mode"])),
-            predictor=predictor,
-            force_feedback=feedback,
-            render_point=RenderPoint(str(values["render_point"])),
-            bilateral=_gains(BilateralGains, "bilateral", values),
-            motion=motion,
-            predictor_cutoff_rad_s=float(values["predictor_cutoff"]),
-            stale_timeout_s=float(values["stale_timeout"]),
-            passivity=bool(values["passivity"]),
-        ),
-        renderer,
-    )
+        rendering = rendering_config(master_values)
+        assert rendering is not None
+        renderer = EstimatedEnvironment(rendering)
+    master = MasterController(master_config, renderer)
     if truth is not None:
         master.on_environment(truth, 0.0)
-    slave = SlaveController(
-        SlaveConfig(dt=dt, observers=observers, convergence=motion,
-                    stale_timeout_s=float(values["stale_timeout"]))
-    )
+    slave = SlaveController(slave_config(node_values(params, SLAVE)))
     forward: DelayLine[JointSample] = DelayLine(
         build_delay_model(network_spec(values, "forward")), rngs[2]
     )
@@ -366,7 +330,7 @@ def build_teleoperation(name: str, values: Mapping[str, Value]) -> Setup:
         backward=backward,
         environment=environment_line,
         estimator=estimator,
-        estimate_period_s=float(values["estimate_period"]),
+        estimate_period_s=node_values(params, ESTIMATOR).get_float("publish_period"),
         reference_amplitude_m=amplitude,
         motion_start_s=motion_start,
         free_motion_end_s=contact if contact > 0.0 else math.inf,

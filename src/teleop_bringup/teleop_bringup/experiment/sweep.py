@@ -15,10 +15,6 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt
 from teleop_bringup.experiment.metrics import compute_metrics
 from teleop_bringup.experiment.runner import run
 from teleop_bringup.experiment.scenarios import scenario
@@ -118,6 +114,12 @@ def table(rows: Sequence[dict[str, Any]]) -> str:
 def figure(rows: Sequence[dict[str, Any]], title: str, path: Path) -> Path:
     """Force transparency against delay over all contacts and over the known ones, one line per
     feedback mode (dashed: TDPA on; x: unstable)."""
+    # matplotlib (most of a second to import) is loaded by the first figure drawn, not with the
+    # module, so that runs which draw nothing never import it.
+    import matplotlib  # noqa: PLC0415 - deferred until a figure is drawn (see above)
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt  # noqa: PLC0415 - deferred until a figure is drawn
     fig, axes = plt.subplots(1, 2, figsize=(12, 5), sharey=True)
     keys = sorted({(r["feedback"], r["passivity"]) for r in rows})
     panels = (("force_transparency_rmse_n", "all contacts"),

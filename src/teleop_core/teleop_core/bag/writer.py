@@ -2,20 +2,23 @@
 
 The result is what ``ros2 bag record -s mcap`` writes on Jazzy (rosbag2 metadata version 9,
 CDR payloads, ``ros2msg`` schemas, offered QoS per topic), so ``ros2 bag info`` and
-``ros2 bag play`` accept it. Messages are built from the ROS 2 Jazzy typestore's classes and
-serialized with rosbags; the typed helpers follow the topic layouts of `teleop_core.samples`
-and `teleop_core.contract` (position m, velocity m/s, effort N, stamps s).
+``ros2 bag play`` accept it. Payloads are the wire codec's CDR bytes (`teleop_core.wire`, the
+bytes the nodes publish): the typed helpers encode one message at a time (position m, velocity
+m/s, effort N, stamps s), `write_interleaved` writes numpy chunks of the codec's array path.
+The ROS 2 Jazzy typestore of rosbags provides the schemas and type hashes of the topics.
 """
 
 from __future__ import annotations
 
 import math
 import shutil
+from collections.abc import Sequence
 from pathlib import Path
 from types import TracebackType
-from typing import TYPE_CHECKING, Literal, Self
+from typing import Literal, Self
 
 import numpy as np
+import numpy.typing as npt
 from rosbags.interfaces import (
     Connection,
     Qos,
@@ -28,15 +31,32 @@ from rosbags.interfaces import (
 from rosbags.rosbag2 import StoragePlugin, Writer, WriterError
 from rosbags.typesys import Stores, get_typestore
 
+from teleop_core.bag.bulk import append_rows, flush
 from teleop_core.errors import BagError, ConfigError
-from teleop_core.samples import ECHO_NAME, EnvironmentEstimate, JointSample
+from teleop_core.samples import EnvironmentEstimate, JointSample
+from teleop_core.wire import (
+    ENVIRONMENT_FRAME,
+    JOINT_STATE,
+    WRENCH_STAMPED,
+    Payloads,
+    encode_environment,
+    encode_joint_state,
+    encode_wrench,
+)
+from teleop_core.wire import stamp_to_ns as _stamp_to_ns
 
-if TYPE_CHECKING:
-    from rosbags.typesys.store import MsgType
-
-JOINT_STATE = "sensor_msgs/msg/JointState"
-WRENCH_STAMPED = "geometry_msgs/msg/WrenchStamped"
-ENVIRONMENT_FRAME = "environment"
+__all__ = [
+    "CONTROL_QOS_PROFILE",
+    "ENVIRONMENT_FRAME",
+    "ENVIRONMENT_QOS_PROFILE",
+    "EVENT_QOS_PROFILE",
+    "JOINT_STATE",
+    "QOS_PROFILES",
+    "TYPESTORE",
+    "WRENCH_STAMPED",
+    "BagWriter",
+    "stamp_to_ns",
+]
 
 TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
 """The message types bags are written with (ROS 2 Jazzy common interfaces)."""
@@ -73,21 +93,13 @@ QOS_PROFILES: dict[str, Qos] = {
 }
 """Offered QoS profiles by name, for `BagWriter.add_topic(..., qos=name)`."""
 
-_JointState = TYPESTORE.types[JOINT_STATE]
-_WrenchStamped = TYPESTORE.types[WRENCH_STAMPED]
-_Wrench = TYPESTORE.types["geometry_msgs/msg/Wrench"]
-_Vector3 = TYPESTORE.types["geometry_msgs/msg/Vector3"]
-_Header = TYPESTORE.types["std_msgs/msg/Header"]
-_Time = TYPESTORE.types["builtin_interfaces/msg/Time"]
-_ZERO = _Vector3(x=0.0, y=0.0, z=0.0)
-_EMPTY = np.empty(0, dtype=np.float64)
-
 
 def stamp_to_ns(stamp: float) -> int:
-    """Stamp in seconds -> integer nanoseconds, as `contract.to_time` rounds it."""
+    """`teleop_core.wire.stamp_to_ns` of a stamp that can be a bag time (BagError if it is
+    negative or not finite)."""
     if not math.isfinite(stamp) or stamp < 0.0:
         raise BagError(f"stamp {stamp!r} s cannot be a bag time: it must be finite and >= 0")
-    return round(stamp * 1e9)
+    return _stamp_to_ns(stamp)
 
 
 class BagWriter:
@@ -129,6 +141,7 @@ class BagWriter:
         if writer is None:
             return
         try:
+            flush(writer)
             writer.close()
         except (WriterError, OSError) as exc:
             writer.abort()
@@ -193,93 +206,75 @@ class BagWriter:
     def write_joint_sample(
         self, topic: str, sample: JointSample, joint: str, *, log_time_ns: int | None = None
     ) -> None:
-        """Write `sample` as a one-joint JointState (layout of `contract.to_joint_state`).
+        """Write `sample` as a one-joint JointState (`teleop_core.wire.encode_joint_state`).
 
         A finite `echo_stamp` becomes a second entry named ``echo_stamp`` whose position is
         the echoed stamp (s); NaN values are written as they are.
         """
         ns = stamp_to_ns(sample.stamp)
-        if math.isfinite(sample.echo_stamp):
-            names = [joint, ECHO_NAME]
-            position = np.array((sample.position, sample.echo_stamp))
-            velocity = np.array((sample.velocity, 0.0))
-            effort = np.array((sample.effort, 0.0))
-        else:
-            names = [joint]
-            position = np.array((sample.position,))
-            velocity = np.array((sample.velocity,))
-            effort = np.array((sample.effort,))
-        msg = _JointState(
-            header=_header(ns, joint),
-            name=names,
-            position=position,
-            velocity=velocity,
-            effort=effort,
-        )
-        self._write_msg(
-            topic, JOINT_STATE, "control", msg, stamp_ns=ns, log_time_ns=log_time_ns
-        )
+        self._write_typed(topic, JOINT_STATE, "control", encode_joint_state(sample, joint),
+                          ns if log_time_ns is None else log_time_ns)
 
     def write_environment(
         self, topic: str, estimate: EnvironmentEstimate, *, log_time_ns: int | None = None
     ) -> None:
         """Write `estimate` as the named-vector JointState of `EnvironmentEstimate.names()`."""
         ns = stamp_to_ns(estimate.stamp)
-        msg = _JointState(
-            header=_header(ns, ENVIRONMENT_FRAME),
-            name=estimate.names(),
-            position=np.array(estimate.values(), dtype=np.float64),
-            velocity=_EMPTY,
-            effort=_EMPTY,
-        )
-        self._write_msg(
-            topic, JOINT_STATE, "environment", msg, stamp_ns=ns, log_time_ns=log_time_ns
-        )
+        self._write_typed(topic, JOINT_STATE, "environment", encode_environment(estimate),
+                          ns if log_time_ns is None else log_time_ns)
 
     def write_wrench(
         self, topic: str, stamp: float, force_x: float, *, log_time_ns: int | None = None
     ) -> None:
         """Write a geometry_msgs/WrenchStamped whose only non-zero entry is force.x (N)."""
         ns = stamp_to_ns(stamp)
-        msg = _WrenchStamped(
-            header=_header(ns, ""),
-            wrench=_Wrench(force=_Vector3(x=float(force_x), y=0.0, z=0.0), torque=_ZERO),
-        )
-        self._write_msg(
-            topic, WRENCH_STAMPED, "event", msg, stamp_ns=ns, log_time_ns=log_time_ns
-        )
+        self._write_typed(topic, WRENCH_STAMPED, "event", encode_wrench(stamp, force_x, ""),
+                          ns if log_time_ns is None else log_time_ns)
 
-    def _write_msg(
-        self,
-        topic: str,
-        msgtype: str,
-        qos: str,
-        msg: object,
-        *,
-        stamp_ns: int,
-        log_time_ns: int | None,
+    def write_interleaved(
+        self, log_time_ns: npt.ArrayLike, columns: Sequence[tuple[str, Payloads]]
     ) -> None:
+        """Write rows of messages: for each row k, message k of every column in column order,
+        all at log time `log_time_ns[k]`. Columns are (added topic, its serialized messages),
+        e.g. `teleop_core.wire.encode_joint_arrays`. The bag holds exactly what as many
+        `write_raw` calls in that order would write, at a fraction of their cost.
+        """
+        writer = self._open_writer()
+        times = np.asarray(log_time_ns, dtype=np.int64).reshape(-1)
+        conns = []
+        for topic, payloads in columns:
+            entry = self._topics.get(topic)
+            if entry is None:
+                raise BagError(
+                    f"topic {topic!r} was not added to bag {self.path}; call add_topic"
+                )
+            if payloads.count != len(times):
+                raise BagError(
+                    f"topic {topic!r}: {payloads.count} messages for {len(times)} log times"
+                )
+            conns.append(entry[0])
+        if len(times) and times.min() < 0:
+            raise BagError(f"a log time of bag {self.path} is negative ({times.min()} ns)")
+        try:
+            append_rows(writer, conns, times, [p for _, p in columns])
+        except OSError as exc:
+            raise BagError(f"cannot write to bag {self.path}: {exc}") from None
+
+    def _write_typed(
+        self, topic: str, msgtype: str, qos: str, data: bytes, log_time_ns: int
+    ) -> None:
+        """Write `data` on `topic`, adding the topic as `msgtype` with `qos` on first use."""
         entry = self._topics.get(topic)
         if entry is None:
             self.add_topic(topic, msgtype, qos)
-            entry = self._topics[topic]
         elif entry[1] != msgtype:
             raise BagError(f"topic {topic!r} of bag {self.path} has type {entry[1]}, not {msgtype}")
-        self.write_raw(
-            topic,
-            stamp_ns if log_time_ns is None else log_time_ns,
-            TYPESTORE.serialize_cdr(msg, msgtype),
-        )
+        self.write_raw(topic, log_time_ns, data)
 
     def _open_writer(self) -> Writer:
         if self._writer is None:
             raise BagError(f"bag {self.path} is not open (use BagWriter as a context manager)")
         return self._writer
-
-
-def _header(ns: int, frame_id: str) -> MsgType:
-    sec, nanosec = divmod(ns, 1_000_000_000)
-    return _Header(stamp=_Time(sec=sec, nanosec=nanosec), frame_id=frame_id)
 
 
 def _remove_bag(path: Path) -> None:

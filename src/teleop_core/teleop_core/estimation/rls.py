@@ -40,24 +40,21 @@ they stop exciting, it is kept. σ̂² still forgets at λ (J and N_eff below).
 variance estimate J/(N_eff − n): J is the minimised (weighted) cost and N_eff = Σ λ^k the
 effective sample count (NaN until N_eff > n). It is exact for λ = 1 and the window.
 
-For n ≤ 3 the recursions run on plain Python floats (no per-sample numpy overhead); other n use
-numpy. Counters `samples` and `rejected` count over the estimator's lifetime; `reset` restarts the
-estimate, not the counters.
+The numerical kernels live in `rls_kernels`: for n ≤ 3 the recursions run hand-unrolled on plain
+Python floats (no per-sample numpy overhead); other n use numpy. Counters `samples` and
+`rejected` count over the estimator's lifetime; `reset` restarts the estimate, not the counters.
 """
 
 from __future__ import annotations
 
 import math
-from abc import ABC, abstractmethod
 from collections.abc import Callable, Sequence
 from typing import Protocol
 
 import numpy as np
-import numpy.typing as npt
 
 from teleop_core.errors import ConfigError, EstimationError
-
-FloatArray = npt.NDArray[np.float64]
+from teleop_core.estimation.rls_kernels import FloatArray, Ring, make_recursion, make_window, sigma
 
 DEFAULT_P0 = 1e6
 """Prior covariance diagonal used when none is given (suits regressors of order one)."""
@@ -158,246 +155,6 @@ def _window(window: int, n: int) -> int:
     return window
 
 
-def _sigma(diagonal: Sequence[float], cost: float, dof: float) -> FloatArray:
-    if not dof > 0.0:
-        return np.full(len(diagonal), math.nan)
-    var = max(cost, 0.0) / dof
-    sigma: FloatArray = np.sqrt(np.maximum(np.asarray(diagonal, dtype=float), 0.0) * var)
-    return sigma
-
-
-# --- covariance-form recursion (rls, averaged_rls) ------------------------------------------
-
-
-class _Recursion(ABC):
-    """One exponentially weighted RLS recursion; `step` returns False for a non-finite row.
-
-    Also tracks the minimised cost J ← λ_k (J + e²/(λ_k + φᵀPφ)) and N_eff ← λ_k N_eff + 1,
-    λ_k being the forgetting actually applied (1 when the anti-windup bound holds it off).
-    """
-
-    __slots__ = ("cost", "directional", "forgetting", "limit", "p0", "weight")
-
-    def __init__(
-        self, forgetting: float, limit: float, p0: tuple[float, ...], directional: bool
-    ) -> None:
-        self.forgetting = forgetting
-        self.limit = limit
-        self.p0 = p0
-        self.directional = directional
-        self.cost = 0.0
-        self.weight = 0.0
-
-    def restart(self, theta0: tuple[float, ...]) -> None:
-        self.cost = 0.0
-        self.weight = 0.0
-        self._load(theta0)
-
-    @abstractmethod
-    def _load(self, theta0: tuple[float, ...]) -> None: ...
-
-    @abstractmethod
-    def step(self, phi: Sequence[float], y: float) -> bool: ...
-
-    @abstractmethod
-    def theta(self) -> tuple[float, ...]: ...
-
-    @abstractmethod
-    def matrix(self) -> FloatArray: ...
-
-    def uncertainty(self, n: int) -> FloatArray:
-        return _sigma(np.diag(self.matrix()).tolist(), self.cost, self.weight - n)
-
-
-class _Recursion2(_Recursion):
-    __slots__ = ("_p", "_t", "_w")
-
-    def __init__(
-        self, forgetting: float, limit: float, p0: tuple[float, ...], directional: bool
-    ) -> None:
-        super().__init__(forgetting, limit, p0, directional)
-        self._w = (1.0 / p0[0], 1.0 / p0[1])
-
-    def _load(self, theta0: tuple[float, ...]) -> None:
-        self._t = theta0
-        self._p = (self.p0[0], 0.0, self.p0[1])
-
-    def step(self, phi: Sequence[float], y: float) -> bool:
-        a, b = phi
-        p00, p01, p11 = self._p
-        t0, t1 = self._t
-        w0, w1 = self._w
-        lam = self.forgetting if p00 * w0 + p11 * w1 < self.limit else 1.0
-        g0 = p00 * a + p01 * b
-        g1 = p01 * a + p11 * b
-        den = lam + a * g0 + b * g1
-        e = y - (t0 * a + t1 * b)
-        if not math.isfinite(e + den):  # a non-finite φ or y makes e or den non-finite
-            return False
-        inv = 1.0 / den
-        k0 = g0 * inv
-        k1 = g1 * inv
-        self._t = (t0 + k0 * e, t1 + k1 * e)
-        s, f = _shares(lam, den, self.directional)
-        k0 *= s
-        k1 *= s
-        self._p = ((p00 - k0 * g0) * f, (p01 - k0 * g1) * f, (p11 - k1 * g1) * f)
-        self.cost = lam * (self.cost + e * e * inv)
-        self.weight = lam * self.weight + 1.0
-        return True
-
-    def theta(self) -> tuple[float, ...]:
-        return self._t
-
-    def matrix(self) -> FloatArray:
-        p00, p01, p11 = self._p
-        return np.array([[p00, p01], [p01, p11]])
-
-
-class _Recursion3(_Recursion):
-    __slots__ = ("_p", "_t", "_w")
-
-    def __init__(
-        self, forgetting: float, limit: float, p0: tuple[float, ...], directional: bool
-    ) -> None:
-        super().__init__(forgetting, limit, p0, directional)
-        self._w = (1.0 / p0[0], 1.0 / p0[1], 1.0 / p0[2])
-
-    def _load(self, theta0: tuple[float, ...]) -> None:
-        self._t = theta0
-        self._p = (self.p0[0], 0.0, 0.0, self.p0[1], 0.0, self.p0[2])
-
-    def step(self, phi: Sequence[float], y: float) -> bool:
-        a, b, c = phi
-        p00, p01, p02, p11, p12, p22 = self._p
-        t0, t1, t2 = self._t
-        w0, w1, w2 = self._w
-        lam = self.forgetting if p00 * w0 + p11 * w1 + p22 * w2 < self.limit else 1.0
-        g0 = p00 * a + p01 * b + p02 * c
-        g1 = p01 * a + p11 * b + p12 * c
-        g2 = p02 * a + p12 * b + p22 * c
-        den = lam + a * g0 + b * g1 + c * g2
-        e = y - (t0 * a + t1 * b + t2 * c)
-        if not math.isfinite(e + den):  # a non-finite φ or y makes e or den non-finite
-            return False
-        inv = 1.0 / den
-        k0 = g0 * inv
-        k1 = g1 * inv
-        k2 = g2 * inv
-        self._t = (t0 + k0 * e, t1 + k1 * e, t2 + k2 * e)
-        s, f = _shares(lam, den, self.directional)
-        k0 *= s
-        k1 *= s
-        k2 *= s
-        self._p = (
-            (p00 - k0 * g0) * f,
-            (p01 - k0 * g1) * f,
-            (p02 - k0 * g2) * f,
-            (p11 - k1 * g1) * f,
-            (p12 - k1 * g2) * f,
-            (p22 - k2 * g2) * f,
-        )
-        self.cost = lam * (self.cost + e * e * inv)
-        self.weight = lam * self.weight + 1.0
-        return True
-
-    def theta(self) -> tuple[float, ...]:
-        return self._t
-
-    def matrix(self) -> FloatArray:
-        p00, p01, p02, p11, p12, p22 = self._p
-        return np.array([[p00, p01, p02], [p01, p11, p12], [p02, p12, p22]])
-
-
-class _RecursionN(_Recursion):
-    __slots__ = ("_p", "_t", "_w")
-
-    def __init__(
-        self, forgetting: float, limit: float, p0: tuple[float, ...], directional: bool
-    ) -> None:
-        super().__init__(forgetting, limit, p0, directional)
-        self._w = 1.0 / np.asarray(p0)
-
-    def _load(self, theta0: tuple[float, ...]) -> None:
-        self._t = np.array(theta0, dtype=float)
-        self._p = np.diag(np.asarray(self.p0, dtype=float))
-
-    def step(self, phi: Sequence[float], y: float) -> bool:
-        x = np.asarray(phi, dtype=float)
-        if not (math.isfinite(y) and np.isfinite(x).all()):
-            return False
-        P = self._p
-        lam = self.forgetting if float(np.diag(P) @ self._w) < self.limit else 1.0
-        g = P @ x
-        den = lam + float(x @ g)
-        e = y - float(self._t @ x)
-        if not math.isfinite(e + den):  # overflow
-            return False
-        self._t += g * (e / den)
-        s, f = _shares(lam, den, self.directional)
-        P -= np.outer(g, g) * (s / den)  # g gᵀ keeps P exactly symmetric
-        if f != 1.0:
-            P *= f
-        self.cost = lam * (self.cost + e * e / den)
-        self.weight = lam * self.weight + 1.0
-        return True
-
-    def theta(self) -> tuple[float, ...]:
-        return tuple(self._t.tolist())
-
-    def matrix(self) -> FloatArray:
-        return self._p.copy()
-
-
-def _shares(lam: float, den: float, directional: bool) -> tuple[float, float]:
-    """(s, f) of the covariance step P ← (P − s·P φ φᵀ P / den) · f, den = λ + φᵀPφ.
-
-    Exponential forgetting: s = 1, f = 1/λ. Directional: s = 1 − (1 − λ)/φᵀPφ, f = 1, which
-    forgets only the information along φ (module doc); s = 1 when φᵀPφ = 0 (φ = 0).
-    """
-    if not directional or lam == 1.0:
-        return 1.0, 1.0 / lam
-    r = den - lam
-    return (1.0 - (1.0 - lam) / r if r > 0.0 else 1.0), 1.0
-
-
-def _recursion(
-    n: int, forgetting: float, limit: float, p0: tuple[float, ...], directional: bool
-) -> _Recursion:
-    kind = {2: _Recursion2, 3: _Recursion3}.get(n, _RecursionN)
-    return kind(forgetting, limit, p0, directional)
-
-
-class _Ring:
-    """Fixed-size buffer of the last `size` rows; `push` returns the row it evicts."""
-
-    __slots__ = ("count", "index", "rows", "size")
-
-    def __init__(self, size: int) -> None:
-        self.size = size
-        self.clear()
-
-    def clear(self) -> None:
-        self.rows: list[tuple[float, ...]] = [()] * self.size
-        self.index = 0
-        self.count = 0
-
-    def push(self, row: tuple[float, ...]) -> tuple[float, ...] | None:
-        old = self.rows[self.index] if self.count == self.size else None
-        self.rows[self.index] = row
-        self.index += 1
-        if self.index == self.size:
-            self.index = 0
-        if self.count < self.size:
-            self.count += 1
-        return old
-
-    @property
-    def wrapped(self) -> bool:
-        """True right after a push that completed a full turn of the buffer."""
-        return self.index == 0
-
-
 class _RecursiveBase:
     """θ, P and counters shared by the two covariance-form estimators."""
 
@@ -418,7 +175,7 @@ class _RecursiveBase:
             )
         self.directional_forgetting = directional_forgetting
         self._theta0 = _theta(theta0, self._n)
-        self._rec = _recursion(
+        self._rec = make_recursion(
             self._n, self.forgetting, _covariance_limit(covariance_limit, self._n),
             _p0(p0, self._n), self.directional_forgetting,
         )
@@ -514,7 +271,7 @@ class AveragedRLS(_RecursiveBase):
             n_params, forgetting, p0, covariance_limit, theta0, directional_forgetting
         )
         self.window = _window(window, self._n)
-        self._ring = _Ring(self.window)
+        self._ring = Ring(self.window)
         self._sums = [0.0] * (self._n + 1)
 
     def update(self, phi: Sequence[float], y: float) -> None:
@@ -545,259 +302,6 @@ class AveragedRLS(_RecursiveBase):
         self._sums = [0.0] * (self._n + 1)
 
 
-# --- information-form window (sliding_window_rls) -------------------------------------------
-
-
-class _Window(ABC):
-    """Window sums of the augmented Gram matrix [φ; y][φ; y]ᵀ and the regularised solution.
-
-    θ solves (ΦᵀΦ + W) θ = ΦᵀY + W θ0 with W = P0⁻¹, P = (ΦᵀΦ + W)⁻¹. When the system is not
-    positive definite numerically, the previous solution is kept.
-    """
-
-    __slots__ = ("prior", "prior_theta")
-
-    def __init__(self, p0: tuple[float, ...]) -> None:
-        self.prior = tuple(1.0 / v for v in p0)
-        self.prior_theta: tuple[float, ...] = ()
-
-    @abstractmethod
-    def restart(self, theta0: tuple[float, ...]) -> None: ...
-
-    @abstractmethod
-    def slide(self, new: tuple[float, ...], old: tuple[float, ...] | None) -> None: ...
-
-    @abstractmethod
-    def load(self, rows: list[tuple[float, ...]]) -> None:
-        """Replace the running sums by exact ones over `rows`."""
-        ...
-
-    @abstractmethod
-    def theta(self) -> tuple[float, ...]: ...
-
-    @abstractmethod
-    def matrix(self) -> FloatArray: ...
-
-    @abstractmethod
-    def gram(self) -> FloatArray:
-        """The augmented window Gram matrix, (n+1) × (n+1), without the prior."""
-        ...
-
-    def residual_cost(self) -> float:
-        """Σ (y − φᵀθ̂)² over the window."""
-        a = self.gram()
-        n = a.shape[0] - 1
-        t = np.asarray(self.theta())
-        return float(a[n, n] - 2.0 * t @ a[:n, n] + t @ a[:n, :n] @ t)
-
-
-class _Window2(_Window):
-    __slots__ = ("_p", "_s", "_t")
-    _s: tuple[float, ...]
-
-    def restart(self, theta0: tuple[float, ...]) -> None:
-        self.prior_theta = theta0
-        self._s = (0.0,) * 6
-        self._t = theta0
-        self._p = (1.0 / self.prior[0], 0.0, 1.0 / self.prior[1])
-
-    def slide(self, new: tuple[float, ...], old: tuple[float, ...] | None) -> None:
-        r00, r01, r11, b0, b1, yy = self._s
-        a, b, y = new
-        r00 += a * a
-        r01 += a * b
-        r11 += b * b
-        b0 += a * y
-        b1 += b * y
-        yy += y * y
-        if old is not None:
-            a, b, y = old
-            r00 -= a * a
-            r01 -= a * b
-            r11 -= b * b
-            b0 -= a * y
-            b1 -= b * y
-            yy -= y * y
-        self._s = (r00, r01, r11, b0, b1, yy)
-        self._solve()
-
-    def load(self, rows: list[tuple[float, ...]]) -> None:
-        x = np.array(rows, dtype=float)
-        a = x.T @ x
-        self._s = tuple(
-            float(a[i, j]) for i, j in ((0, 0), (0, 1), (1, 1), (0, 2), (1, 2), (2, 2))
-        )
-        self._solve()
-
-    def _solve(self) -> None:
-        r00, r01, r11, b0, b1, _ = self._s
-        w0, w1 = self.prior
-        u0, u1 = self.prior_theta
-        m00 = r00 + w0
-        m11 = r11 + w1
-        det = m00 * m11 - r01 * r01
-        if not det > 0.0:
-            return
-        inv = 1.0 / det
-        p00 = m11 * inv
-        p01 = -r01 * inv
-        p11 = m00 * inv
-        c0 = b0 + w0 * u0
-        c1 = b1 + w1 * u1
-        self._p = (p00, p01, p11)
-        self._t = (p00 * c0 + p01 * c1, p01 * c0 + p11 * c1)
-
-    def theta(self) -> tuple[float, ...]:
-        return self._t
-
-    def matrix(self) -> FloatArray:
-        p00, p01, p11 = self._p
-        return np.array([[p00, p01], [p01, p11]])
-
-    def gram(self) -> FloatArray:
-        r00, r01, r11, b0, b1, yy = self._s
-        return np.array([[r00, r01, b0], [r01, r11, b1], [b0, b1, yy]])
-
-
-class _Window3(_Window):
-    __slots__ = ("_p", "_s", "_t")
-    _s: tuple[float, ...]
-
-    def restart(self, theta0: tuple[float, ...]) -> None:
-        self.prior_theta = theta0
-        self._s = (0.0,) * 10
-        self._t = theta0
-        w0, w1, w2 = self.prior
-        self._p = (1.0 / w0, 0.0, 0.0, 1.0 / w1, 0.0, 1.0 / w2)
-
-    def slide(self, new: tuple[float, ...], old: tuple[float, ...] | None) -> None:
-        r00, r01, r02, r11, r12, r22, b0, b1, b2, yy = self._s
-        a, b, c, y = new
-        r00 += a * a
-        r01 += a * b
-        r02 += a * c
-        r11 += b * b
-        r12 += b * c
-        r22 += c * c
-        b0 += a * y
-        b1 += b * y
-        b2 += c * y
-        yy += y * y
-        if old is not None:
-            a, b, c, y = old
-            r00 -= a * a
-            r01 -= a * b
-            r02 -= a * c
-            r11 -= b * b
-            r12 -= b * c
-            r22 -= c * c
-            b0 -= a * y
-            b1 -= b * y
-            b2 -= c * y
-            yy -= y * y
-        self._s = (r00, r01, r02, r11, r12, r22, b0, b1, b2, yy)
-        self._solve()
-
-    def load(self, rows: list[tuple[float, ...]]) -> None:
-        x = np.array(rows, dtype=float)
-        a = x.T @ x
-        self._s = tuple(
-            float(a[i, j])
-            for i, j in ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2), (0, 3), (1, 3), (2, 3),
-                         (3, 3))
-        )
-        self._solve()
-
-    def _solve(self) -> None:
-        r00, r01, r02, r11, r12, r22, b0, b1, b2, _ = self._s
-        w0, w1, w2 = self.prior
-        u0, u1, u2 = self.prior_theta
-        m00 = r00 + w0
-        m11 = r11 + w1
-        m22 = r22 + w2
-        c00 = m11 * m22 - r12 * r12
-        c01 = r02 * r12 - r01 * m22
-        c02 = r01 * r12 - r02 * m11
-        det = m00 * c00 + r01 * c01 + r02 * c02
-        if not det > 0.0:
-            return
-        inv = 1.0 / det
-        p00 = c00 * inv
-        p01 = c01 * inv
-        p02 = c02 * inv
-        p11 = (m00 * m22 - r02 * r02) * inv
-        p12 = (r01 * r02 - m00 * r12) * inv
-        p22 = (m00 * m11 - r01 * r01) * inv
-        v0 = b0 + w0 * u0
-        v1 = b1 + w1 * u1
-        v2 = b2 + w2 * u2
-        self._p = (p00, p01, p02, p11, p12, p22)
-        self._t = (
-            p00 * v0 + p01 * v1 + p02 * v2,
-            p01 * v0 + p11 * v1 + p12 * v2,
-            p02 * v0 + p12 * v1 + p22 * v2,
-        )
-
-    def theta(self) -> tuple[float, ...]:
-        return self._t
-
-    def matrix(self) -> FloatArray:
-        p00, p01, p02, p11, p12, p22 = self._p
-        return np.array([[p00, p01, p02], [p01, p11, p12], [p02, p12, p22]])
-
-    def gram(self) -> FloatArray:
-        r00, r01, r02, r11, r12, r22, b0, b1, b2, yy = self._s
-        return np.array(
-            [[r00, r01, r02, b0], [r01, r11, r12, b1], [r02, r12, r22, b2], [b0, b1, b2, yy]]
-        )
-
-
-class _WindowN(_Window):
-    __slots__ = ("_a", "_p", "_t")
-
-    def restart(self, theta0: tuple[float, ...]) -> None:
-        self.prior_theta = theta0
-        n = len(theta0)
-        self._a = np.zeros((n + 1, n + 1))
-        self._t = np.array(theta0, dtype=float)
-        self._p = np.diag(1.0 / np.asarray(self.prior))
-
-    def slide(self, new: tuple[float, ...], old: tuple[float, ...] | None) -> None:
-        v = np.asarray(new, dtype=float)
-        self._a += np.outer(v, v)
-        if old is not None:
-            v = np.asarray(old, dtype=float)
-            self._a -= np.outer(v, v)
-        self._solve()
-
-    def load(self, rows: list[tuple[float, ...]]) -> None:
-        x = np.array(rows, dtype=float)
-        self._a = x.T @ x
-        self._solve()
-
-    def _solve(self) -> None:
-        n = self._a.shape[0] - 1
-        w = np.asarray(self.prior)
-        m = self._a[:n, :n] + np.diag(w)
-        try:
-            p = np.linalg.inv(m)
-        except np.linalg.LinAlgError:
-            return
-        if not np.all(np.isfinite(p)):
-            return
-        self._p = 0.5 * (p + p.T)
-        self._t = self._p @ (self._a[:n, n] + w * np.asarray(self.prior_theta))
-
-    def theta(self) -> tuple[float, ...]:
-        return tuple(self._t.tolist())
-
-    def matrix(self) -> FloatArray:
-        return self._p.copy()
-
-    def gram(self) -> FloatArray:
-        return self._a.copy()
-
-
 class SlidingWindowLS:
     """Sliding-window least squares (5.16–5.18): exact LS over the last r rows (module doc)."""
 
@@ -814,10 +318,9 @@ class SlidingWindowLS:
         self._n = _n_params(n_params)
         self.window = _window(window, self._n)
         self._theta0 = _theta(theta0, self._n)
-        kind = {2: _Window2, 3: _Window3}.get(self._n, _WindowN)
-        self._win = kind(_p0(p0, self._n))
+        self._win = make_window(self._n, _p0(p0, self._n))
         self._win.restart(self._theta0)
-        self._ring = _Ring(self.window)
+        self._ring = Ring(self.window)
         self._samples = 0
         self._rejected = 0
 
@@ -861,7 +364,7 @@ class SlidingWindowLS:
         self._samples += 1
 
     def uncertainty(self) -> FloatArray:
-        return _sigma(
+        return sigma(
             np.diag(self._win.matrix()).tolist(),
             self._win.residual_cost(),
             float(self._ring.count - self._n),

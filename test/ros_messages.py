@@ -1,15 +1,7 @@
-"""The ROS side of the topic contract: QoS per topic and message <-> dataclass conversion.
+"""Reference message builders for the tests: the message objects the wire codec's bytes must
+equal once rclpy serializes them (`teleop_core.wire` is checked against these and rclpy).
 
-Only the node adapters import this module (it needs rclpy and the message packages); the
-algorithms exchange `teleop_core.samples` dataclasses. QoS choices (DESIGN §2):
-
-- control streams (device state/command, controller state, slave command and their delayed
-  copies): BEST_EFFORT, KEEP_LAST 10, VOLATILE. A late control sample is worthless, so
-  nothing is retransmitted; order and freshness are checked from the stamps by the receiver.
-- environment estimate: RELIABLE, KEEP_LAST 1, TRANSIENT_LOCAL, so that a master that joins
-  late still gets the latest model.
-- statistics and ground truth: RELIABLE, KEEP_LAST 10.
-- `/clock`: RELIABLE, KEEP_LAST 1 (matches both reliable and best-effort subscribers).
+Tests only: the nodes, bags and harness use `teleop_core.wire`.
 """
 
 from __future__ import annotations
@@ -18,35 +10,10 @@ import math
 
 import numpy as np
 from builtin_interfaces.msg import Time
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
-
 from teleop_core.samples import ECHO_NAME, EnvironmentEstimate, JointSample
+from teleop_core.wire import ENVIRONMENT_FRAME
 
-CONTROL_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST,
-    depth=10,
-    reliability=ReliabilityPolicy.BEST_EFFORT,
-    durability=DurabilityPolicy.VOLATILE,
-)
-ENVIRONMENT_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST,
-    depth=1,
-    reliability=ReliabilityPolicy.RELIABLE,
-    durability=DurabilityPolicy.TRANSIENT_LOCAL,
-)
-EVENT_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST,
-    depth=10,
-    reliability=ReliabilityPolicy.RELIABLE,
-    durability=DurabilityPolicy.VOLATILE,
-)
-CLOCK_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST,
-    depth=1,
-    reliability=ReliabilityPolicy.RELIABLE,
-    durability=DurabilityPolicy.VOLATILE,
-)
 
 def to_time(seconds: float) -> Time:
     """Seconds (float) to builtin_interfaces/Time."""
@@ -103,7 +70,7 @@ def to_environment_msg(estimate: EnvironmentEstimate) -> JointState:
     """EnvironmentEstimate -> JointState as a stamped named vector (layout in `samples`)."""
     msg = JointState()
     msg.header.stamp = to_time(estimate.stamp)
-    msg.header.frame_id = "environment"
+    msg.header.frame_id = ENVIRONMENT_FRAME
     msg.name = estimate.names()
     msg.position = estimate.values()
     return msg

@@ -1,0 +1,209 @@
+"""The graph's child processes: spawning with scheduling and DDS environment, stopping.
+
+Every process starts in its own session with the graph's ROS_DOMAIN_ID,
+ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST and the Fast DDS profile `FASTDDS_PROFILE` (and
+PR_SET_PDEATHSIG, so no process outlives the harness; SCHED_FIFO where the config asks and the
+user may). `stop_processes` stops with SIGINT, then SIGTERM, then SIGKILL (after asking for
+the Python stacks of what still runs: `STACK_DUMP_SIGNAL`).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import math
+import os
+import resource
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Callable, Mapping, Sequence
+from pathlib import Path
+
+from teleop_core.errors import ConfigError, TeleopError
+from teleop_runtime.session import STACK_DUMP_SIGNAL
+
+DEFAULT_DOMAIN_ID = 42
+"""ROS_DOMAIN_ID of the graph when neither the caller nor the environment chooses one."""
+STDERR_TAIL = 15
+"""Lines of a failed process's stderr quoted in the report."""
+SIGINT_TIMEOUT_S = 5.0
+SIGTERM_TIMEOUT_S = 3.0
+STACK_DUMP_WAIT_S = 0.3
+"""Time a hanging process gets to write its stacks (STACK_DUMP_SIGNAL) before SIGKILL (s)."""
+_PR_SET_PDEATHSIG = 1
+_prctl = ctypes.CDLL(None, use_errno=True).prctl
+"""Resolved here, so that the child between fork and exec only makes the system call."""
+
+
+class NodeFailedError(TeleopError):
+    """A process of the graph exited while it should have been running."""
+
+
+def realtime_permitted(priority: int) -> bool:
+    """Whether this user may run processes under SCHED_FIFO at `priority` (root, or an
+    RLIMIT_RTPRIO that allows it, e.g. from /etc/security/limits.conf)."""
+    soft, _ = resource.getrlimit(resource.RLIMIT_RTPRIO)
+    return os.geteuid() == 0 or soft == resource.RLIM_INFINITY or soft >= priority
+
+
+def _child_setup(nice: int, priority: int) -> Callable[[], None]:
+    """What runs in the child before exec: lower its priority by `nice` or put it under
+    SCHED_FIFO at `priority`, and get SIGKILL when the harness dies, whatever way it dies."""
+    param = os.sched_param(priority)
+
+    def setup() -> None:
+        if nice:
+            os.nice(nice)
+        if priority:
+            os.sched_setscheduler(0, os.SCHED_FIFO, param)
+        _prctl(_PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
+
+    return setup
+
+
+def executable_path(name: str) -> str:
+    """The console script `name` of this environment (or on the PATH)."""
+    local = Path(sys.executable).parent / name
+    if local.is_file():
+        return str(local)
+    found = shutil.which(name)
+    if found is None:
+        raise ConfigError(f"executable {name!r} not found (run scripts/bootstrap.sh)")
+    return found
+
+
+class ManagedProcess:
+    """One child process with its logs; stop escalates SIGINT → SIGTERM → SIGKILL."""
+
+    def __init__(
+        self, name: str, argv: Sequence[str], env: Mapping[str, str], logs: Path,
+        nice: int = 0, priority: int = 0,
+    ) -> None:
+        self.name = name
+        self.nice = nice
+        self.priority = priority
+        self.argv = list(argv)
+        self.env = dict(env)
+        self.stdout_path = logs / f"{name}.stdout"
+        self.stderr_path = logs / f"{name}.stderr"
+        self.popen: subprocess.Popen[bytes] | None = None
+        self.stopping = False
+        self.escalated = ""
+
+    def start(self) -> None:
+        """Spawn the process in its own session (it dies with the harness)."""
+        with self.stdout_path.open("ab") as out, self.stderr_path.open("ab") as err:
+            self.popen = subprocess.Popen(
+                self.argv, env=self.env, stdout=out, stderr=err, stdin=subprocess.DEVNULL,
+                # Only nice, sched_setscheduler and prctl run in the child before exec (no locks).
+                start_new_session=True, preexec_fn=_child_setup(self.nice, self.priority),  # noqa: PLW1509
+            )
+        self.stopping = False
+        self.escalated = ""
+
+    @property
+    def pid(self) -> int | None:
+        """Process id while started."""
+        return self.popen.pid if self.popen is not None else None
+
+    def poll(self) -> int | None:
+        """Exit status, or None while running (or never started)."""
+        return self.popen.poll() if self.popen is not None else None
+
+    def running(self) -> bool:
+        """True while the process is alive."""
+        return self.popen is not None and self.popen.poll() is None
+
+    def signal(self, sig: int) -> None:
+        """Send `sig` if running."""
+        if self.running():
+            assert self.popen is not None
+            self.popen.send_signal(sig)
+
+    def stderr_tail(self, lines: int = STDERR_TAIL) -> str:
+        """The last lines of the process's stderr."""
+        try:
+            text = self.stderr_path.read_text(encoding="utf-8", errors="replace")
+        except OSError:
+            return ""
+        return "\n".join(text.rstrip().splitlines()[-lines:])
+
+
+def stop_processes(processes: Sequence[ManagedProcess]) -> None:
+    """SIGINT all, wait; SIGTERM the rest, wait; SIGKILL the rest. Always reaps every child."""
+    live = [p for p in processes if p.running()]
+    for p in live:
+        p.stopping = True
+    for sig, timeout, label in ((signal.SIGINT, SIGINT_TIMEOUT_S, ""),
+                                (signal.SIGTERM, SIGTERM_TIMEOUT_S, "SIGTERM"),
+                                (signal.SIGKILL, math.inf, "SIGKILL")):
+        live = [p for p in live if p.running()]
+        if not live:
+            break
+        if sig == signal.SIGKILL:  # first the stacks of what hangs, into its stderr log
+            for p in live:
+                p.signal(STACK_DUMP_SIGNAL)
+            time.sleep(STACK_DUMP_WAIT_S)
+        for p in live:
+            if label:
+                p.escalated = label
+            p.signal(sig)
+        deadline = time.monotonic() + timeout
+        while any(p.running() for p in live) and time.monotonic() < deadline:
+            time.sleep(0.01)
+    for p in processes:
+        if p.popen is not None:
+            p.popen.wait()
+
+
+FASTDDS_PROFILE = """<?xml version="1.0" encoding="UTF-8" ?>
+<profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
+  <transport_descriptors>
+    <transport_descriptor>
+      <transport_id>teleop_shm</transport_id>
+      <type>SHM</type>
+      <healthy_check_timeout_ms>50</healthy_check_timeout_ms>
+    </transport_descriptor>
+    <transport_descriptor>
+      <transport_id>teleop_udp</transport_id>
+      <type>UDPv4</type>
+    </transport_descriptor>
+  </transport_descriptors>
+  <participant profile_name="teleop_graph" is_default_profile="true">
+    <rtps>
+      <userTransports>
+        <transport_id>teleop_shm</transport_id>
+        <transport_id>teleop_udp</transport_id>
+      </userTransports>
+      <useBuiltinTransports>false</useBuiltinTransports>
+    </rtps>
+  </participant>
+</profiles>
+"""
+"""Fast DDS participant profile of the graph: the builtin transports (shared memory, UDP),
+with the shared-memory port health check cut from 1 s to 50 ms. When a process dies with a
+full port (SIGKILL), the writers to it otherwise block for that health check, which stalls a
+1 kHz controller for a second (docs/nodes.md). Not used when the caller chose a profile."""
+PROFILE_VARIABLE = "FASTRTPS_DEFAULT_PROFILES_FILE"
+
+
+def graph_environment(domain_id: int, profile: Path | None) -> dict[str, str]:
+    """The environment of the graph's processes."""
+    env = dict(os.environ)
+    env["ROS_DOMAIN_ID"] = str(domain_id)
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    env["PYTHONUNBUFFERED"] = "1"
+    if profile is not None:
+        env[PROFILE_VARIABLE] = str(profile)
+    return env
+
+
+def default_domain_id() -> int:
+    """ROS_DOMAIN_ID from the environment, else the project default."""
+    text = os.environ.get("ROS_DOMAIN_ID", "")
+    try:
+        return int(text) if text else DEFAULT_DOMAIN_ID
+    except ValueError:
+        raise ConfigError(f"ROS_DOMAIN_ID={text!r} is not an integer") from None

@@ -1,0 +1,72 @@
+"""Site stalls shorter than the stale timeout are survived (docs/nodes.md, "Stalls").
+
+A process of the default graph is frozen (SIGSTOP) for part of the links' stale timeout and
+let go (SIGCONT): the master site, the slave site, the channel. The link watchdogs must not
+fire, so neither site visits its safe state and the observer-predictor is never restarted
+from the delayed slave state (that restart is the 10 mm jump a stall used to leave in the
+figure). A freeze longer than the stale timeout does put the sites in their safe state, and
+they come back by themselves, the predictor restarted once.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import time
+from pathlib import Path
+
+import pytest
+from teleop_bringup.graph import Graph, load_config, watch
+
+pytestmark = pytest.mark.ros
+
+SHORT_S = 0.02
+"""Freeze length: well inside the 40 ms stale timeout, with room for scheduling."""
+LONG_S = 0.3
+
+
+def _freeze(g: Graph, name: str, seconds: float) -> None:
+    pid = g.processes[name].pid
+    assert pid is not None
+    os.kill(pid, signal.SIGSTOP)
+    time.sleep(seconds)
+    os.kill(pid, signal.SIGCONT)
+
+
+def _counters(status: dict[str, dict[str, str]]) -> tuple[int, int, int]:
+    master, slave = status["/master/controller"], status["/slave/controller"]
+    return (int(master["safe_transitions"]), int(master["predictor_starts"]),
+            int(slave["safe_transitions"]))
+
+
+def test_short_stalls_leave_the_predictor_alone_long_ones_are_safe(
+        tmp_path: Path, ros_domain: int) -> None:
+    graph = Graph(load_config("default"), domain_id=ros_domain, run_dir=tmp_path / "logs",
+                  overrides={"/master/sim": {"motion_start": 0.2}})
+    with graph as g:
+        g.wait_connected(60.0)
+        status = watch(g)
+        g.start_scenario()
+        g.spin_until(lambda: "/master/controller" in status
+                     and int(status["/master/controller"]["predictor_starts"]) >= 1
+                     and status["/master/controller"]["safe"] == "false", 30.0,
+                     "the teleoperation to run")
+        g.run(1.2)
+        before = _counters(status)
+        for name in ("master", "slave", "channel") * 3:
+            _freeze(g, name, SHORT_S)
+            g.run(0.3)
+        g.run(1.2)
+        after_short = _counters(status)
+        assert after_short == before, (before, after_short)
+
+        _freeze(g, "channel", LONG_S)
+        g.spin_until(lambda: status["/master/controller"]["safe"] == "false"
+                     and status["/slave/controller"]["safe"] == "false"
+                     and _counters(status)[0] > after_short[0], 10.0,
+                     "both sites back after a long stall")
+        master_safe, starts, slave_safe = _counters(status)
+        assert master_safe - after_short[0] == 2  # in and out once
+        assert slave_safe - after_short[2] == 2
+        assert starts - after_short[1] == 1  # restarted once, from the delayed state
+    assert graph.result.status == dict.fromkeys(graph.processes, 0)
