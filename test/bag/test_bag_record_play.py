@@ -1,8 +1,9 @@
 """`teleop bag record|play|info` against a live graph: counts, content, QoS, timing, services.
 
 The recorder and player run as child processes (the CLI), the test's publishers and
-subscribers in this process on a private rclpy context; all on DDS domain 93 with localhost
-discovery. Every process, node and executor started here is stopped by the end of its test.
+subscribers in this process on a private rclpy context; each test on a fresh DDS domain with
+localhost discovery (the `ros_domain` fixture). Every process, node and executor started here
+is stopped by the end of its test.
 """
 
 from __future__ import annotations
@@ -56,7 +57,6 @@ from teleop_runtime.contract import CLOCK_QOS, ENVIRONMENT_QOS
 
 from teleop_bringup import cli
 
-DOMAIN_ID = 93
 NS = f"/bag_test_{os.getpid()}"
 """Topic prefix, so that two runs of this file on one machine do not see each other's data."""
 PLAYER = f"bag_test_player_{os.getpid()}"
@@ -192,25 +192,10 @@ class Graph:
         return condition()
 
 
-@pytest.fixture(scope="module")
-def ros_env() -> Iterator[None]:
-    saved = {k: os.environ.get(k) for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE")}
-    os.environ["ROS_DOMAIN_ID"] = str(DOMAIN_ID)
-    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    try:
-        yield
-    finally:
-        for key, value in saved.items():
-            if value is None:
-                os.environ.pop(key, None)
-            else:
-                os.environ[key] = value
-
-
 @pytest.fixture
-def graph(ros_env: None) -> Iterator[Graph]:
+def graph(ros_domain: int) -> Iterator[Graph]:
     ctx = Context()
-    rclpy.init(context=ctx, domain_id=DOMAIN_ID)
+    rclpy.init(context=ctx, domain_id=ros_domain)
     node = Node("bag_test", context=ctx)
     executor = EventsExecutor(context=ctx)
     executor.add_node(node)
@@ -357,12 +342,14 @@ def test_record_all_stops_on_sigterm_with_a_finished_bag(graph: Graph, tmp_path:
 
 
 @pytest.mark.ros
-def test_record_api_follows_late_publishers_and_weaker_qos(graph: Graph, tmp_path: Path) -> None:
+def test_record_api_follows_late_publishers_and_weaker_qos(
+    graph: Graph, tmp_path: Path, ros_domain: int
+) -> None:
     out = tmp_path / "api"
     results: list[Any] = []
     worker = threading.Thread(
         target=lambda: results.append(
-            record(out, [API], duration=4.0, domain_id=DOMAIN_ID, log=lambda _: None)
+            record(out, [API], duration=4.0, domain_id=ros_domain, log=lambda _: None)
         )
     )
     worker.start()

@@ -23,7 +23,6 @@ from teleop_core import topics
 
 pytestmark = pytest.mark.ros
 
-DOMAIN_ID = 71
 DELAY_S = 0.02
 STALE_S = 0.05
 DEVICE_TIMEOUT_S = 0.05
@@ -71,13 +70,13 @@ def _wait_past(g: Graph, streams: list[list[JointSample]], t: float) -> None:
                  "the streams to continue after the kill")
 
 
-def test_kill_and_restart(tmp_path: Path) -> None:
+def test_kill_and_restart(tmp_path: Path, ros_domain: int) -> None:
     overrides = {
         "/channel": {"forward.delay": DELAY_S, "backward.delay": DELAY_S},
         "/master/sim": {"motion_start": 0.2},
     }
     # One process per node: the slave controller dies while its device lives on.
-    graph = Graph(load_config("default"), domain_id=DOMAIN_ID, overrides=overrides,
+    graph = Graph(load_config("default"), domain_id=ros_domain, overrides=overrides,
                   run_dir=tmp_path / "logs", layout="per-node")
     with graph as g:
         g.wait_connected(30.0)

@@ -20,9 +20,6 @@ from teleop_bringup.graph import (
 from teleop_core.bag import bag_info
 from teleop_core.errors import ConfigError
 
-DOMAIN_ID = 70
-CLI_DOMAIN_ID = 73
-
 
 def _alive_on_domain(domain: int) -> list[int]:
     """Pids of teleop processes running with ROS_DOMAIN_ID=domain (orphans, if any)."""
@@ -42,7 +39,7 @@ def _alive_on_domain(domain: int) -> list[int]:
     return pids
 
 
-def test_configs_parse_and_bad_configs_are_reported(tmp_path: Path) -> None:
+def test_configs_parse_and_bad_configs_are_reported(tmp_path: Path, ros_domain: int) -> None:
     assert {"default", "sim-time"} <= set(list_configs())
     default = load_config("default")
     assert [[n.node for n in p.nodes] for p in default.processes] == [
@@ -88,13 +85,13 @@ def test_configs_parse_and_bad_configs_are_reported(tmp_path: Path) -> None:
         with pytest.raises(ConfigError, match=message):
             load_config(path)
     with pytest.raises(ConfigError, match="unknown nodes"):
-        Graph(default, domain_id=DOMAIN_ID, overrides={"/nobody": {"x": 1.0}})
+        Graph(default, domain_id=ros_domain, overrides={"/nobody": {"x": 1.0}})
 
 
 @pytest.mark.ros
-def test_default_graph_connects_runs_and_stops_cleanly(tmp_path: Path) -> None:
+def test_default_graph_connects_runs_and_stops_cleanly(tmp_path: Path, ros_domain: int) -> None:
     overrides = {"/channel": {"forward.delay": 0.02, "backward.delay": 0.02}}
-    graph = Graph(load_config("default"), domain_id=DOMAIN_ID, overrides=overrides,
+    graph = Graph(load_config("default"), domain_id=ros_domain, overrides=overrides,
                   run_dir=tmp_path / "logs", record=tmp_path / "bag")
     with graph as g:
         g.wait_connected(60.0)
@@ -130,11 +127,11 @@ def test_default_graph_connects_runs_and_stops_cleanly(tmp_path: Path) -> None:
     for pid in pids:
         with pytest.raises(ProcessLookupError):
             os.kill(pid, 0)
-    assert _alive_on_domain(DOMAIN_ID) == []
+    assert _alive_on_domain(ros_domain) == []
 
 
 @pytest.mark.ros
-def test_a_failing_node_is_named_with_its_stderr(tmp_path: Path) -> None:
+def test_a_failing_node_is_named_with_its_stderr(tmp_path: Path, ros_domain: int) -> None:
     config = tmp_path / "failing.yaml"
     config.write_text(
         "processes:\n"
@@ -143,27 +140,28 @@ def test_a_failing_node_is_named_with_its_stderr(tmp_path: Path) -> None:
         "expect: {/never/published: [1, 0]}\n", encoding="utf-8")
     overrides = {"/master/sim": {"rate_hz": 3.0}}
     with pytest.raises(NodeFailedError) as failure, Graph(
-            load_config(config), domain_id=DOMAIN_ID, overrides=overrides,
+            load_config(config), domain_id=ros_domain, overrides=overrides,
             run_dir=tmp_path / "logs") as g:
         g.wait_connected(30.0)
     text = str(failure.value)
     assert "process broken (teleop_sim_node) exited with status 2" in text
     assert "teleop_sim_node: error: parameter rate_hz" in text
-    assert _alive_on_domain(DOMAIN_ID) == []
+    assert _alive_on_domain(ros_domain) == []
 
 
 @pytest.mark.ros
-def test_cli_stops_everything_on_sigint(tmp_path: Path) -> None:
+def test_cli_stops_everything_on_sigint(tmp_path: Path, ros_domain: int) -> None:
     cli = subprocess.Popen(
         [sys.executable, "-m", "teleop_bringup.cli", "graph", "--domain-id",
-         str(CLI_DOMAIN_ID), "--logs", str(tmp_path / "logs"), "--set",
+         str(ros_domain), "--logs", str(tmp_path / "logs"), "--set",
          "/channel:forward.delay=0.02"],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         assert cli.stdout is not None
         line = cli.stdout.readline()  # blocks until connected (or the CLI failed)
         assert "connected" in line, line + cli.stderr.read() if cli.stderr else ""
-        assert len(_alive_on_domain(CLI_DOMAIN_ID)) >= 3
+        # The CLI itself inherits ROS_DOMAIN_ID from the fixture: count its children only.
+        assert len(set(_alive_on_domain(ros_domain)) - {cli.pid}) >= 3
         cli.send_signal(signal.SIGINT)
         out, err = cli.communicate(timeout=30)
     finally:
@@ -173,15 +171,16 @@ def test_cli_stops_everything_on_sigint(tmp_path: Path) -> None:
     assert cli.returncode == 0, err
     assert "status:" in out
     assert "did not stop" not in err
-    assert _alive_on_domain(CLI_DOMAIN_ID) == []
+    assert _alive_on_domain(ros_domain) == []
 
 
-def test_overrides_file_is_written_once_not_at_every_spawn(tmp_path: Path) -> None:
+def test_overrides_file_is_written_once_not_at_every_spawn(
+        tmp_path: Path, ros_domain: int) -> None:
     """Processes spawned earlier may still be reading the overrides file: building the next
     command line must not rewrite it (a reader once saw it empty) unless the overrides changed,
     and then it is replaced whole (a new file, not truncated in place)."""
     config = load_config("default")
-    graph = Graph(config, domain_id=DOMAIN_ID, run_dir=tmp_path,
+    graph = Graph(config, domain_id=ros_domain, run_dir=tmp_path,
                   overrides={"/channel": {"forward.delay": 0.02}})
     spec = config.processes[0]
     graph.argv(spec)

@@ -8,8 +8,8 @@ is commanded beyond what the scenario's own contact needs (the medium sponge sta
 within 1 s of the last hostile message, and no process restarts or exits.
 
 The composed graph (its default layout) takes device samples in-process, so only the remote
-streams are exposed there; the device topics are attacked in the one-process-per-node
-layout (a device on its own host).
+streams are exposed there; the slave's device topics are attacked with the slave's device
+in a process of its own (a drive on its own host: `SPLIT_SLAVE_DEVICE`).
 """
 
 from __future__ import annotations
@@ -149,10 +149,30 @@ def _device_cases() -> list[Case]:
         Case("slave device stale but plausible", device, device,
              lambda s: encode_joint_state(s._replace(stamp=s.stamp - 0.2,
                                                      position=s.position + 0.004), "slave")),
-        Case("master command force 1e30", topics.MASTER_DEVICE_COMMAND,
-             topics.MASTER_DEVICE_COMMAND,
-             lambda s: encode_joint_state(_after(s, effort=ABSURD), "master")),
+        Case("slave device command force 1e30", topics.SLAVE_DEVICE_COMMAND,
+             topics.SLAVE_DEVICE_COMMAND,
+             lambda s: encode_joint_state(_after(s, effort=ABSURD), "slave")),
     ]
+
+
+SPLIT_SLAVE_DEVICE = """
+extends: default
+processes:
+  - name: master
+    nodes:
+      - {executable: teleop_sim_node, node: /master/sim}
+      - {executable: teleop_master_node, node: /master/controller}
+  - {name: slave_device, executable: teleop_sim_node, node: /slave/sim}
+  - name: slave
+    nodes:
+      - {executable: teleop_slave_node, node: /slave/controller}
+      - {executable: teleop_estimator_node, node: /slave/estimator}
+  - {name: channel, executable: teleop_channel_node, node: /channel}
+expect:
+  /slave/device/state: [1, 1]
+  /slave/device/command: [1, 1]
+"""
+"""The default graph with the slave's device in its own process (its topics on DDS)."""
 
 
 def _attack(g: Graph, obs: Observation, case: Case) -> tuple[float, float]:
@@ -193,10 +213,14 @@ def _check(obs: Observation, case: Case, first: float, last: float) -> list[str]
     return [f"{case.name}: {p}" for p in problems]
 
 
-def _run(tmp_path: Path, domain: int, layout: str, cases: list[Case]) -> None:
+def _run(tmp_path: Path, domain: int, config: str, cases: list[Case]) -> None:
     overrides = {"/master/sim": {"motion_start": 0.2}}
-    graph = Graph(load_config("default"), domain_id=domain, overrides=overrides,
-                  run_dir=tmp_path / "logs", layout=layout)  # type: ignore[arg-type]
+    if config != "default":
+        path = tmp_path / "split.yaml"
+        path.write_text(config, encoding="utf-8")
+        config = str(path)
+    graph = Graph(load_config(config), domain_id=domain, overrides=overrides,
+                  run_dir=tmp_path / "logs")
     problems: list[str] = []
     with graph as g:
         g.wait_connected(60.0)
@@ -224,8 +248,8 @@ def _run(tmp_path: Path, domain: int, layout: str, cases: list[Case]) -> None:
 
 
 def test_hostile_remote_streams_never_move_an_actuator(tmp_path: Path, ros_domain: int) -> None:
-    _run(tmp_path, ros_domain, "composed", _remote_cases())
+    _run(tmp_path, ros_domain, "default", _remote_cases())
 
 
 def test_hostile_device_streams_never_move_an_actuator(tmp_path: Path, ros_domain: int) -> None:
-    _run(tmp_path, ros_domain, "per-node", _device_cases())
+    _run(tmp_path, ros_domain, SPLIT_SLAVE_DEVICE, _device_cases())

@@ -38,7 +38,6 @@ from teleop_core import topics
 
 pytestmark = pytest.mark.ros
 
-DOMAIN_ID = 80
 BAG = Path(__file__).resolve().parents[2] / "bags" / "thesis-6.2.4-1"
 """Stiff rubber, repeated force steps from a standoff: ten contact onsets for the latch."""
 TRUE_STIFFNESS = 6000.0
@@ -91,13 +90,13 @@ def _graph_config(tmp_path: Path, params: dict[str, object]) -> Path:
     return path
 
 
-def replay(run_dir: Path, params: dict[str, object], last_stamp: float
+def replay(run_dir: Path, params: dict[str, object], last_stamp: float, domain_id: int
            ) -> tuple[dict[str, str], EnvironmentEstimate | None, str]:
     """Play the bag through a fresh estimator node: its final /diagnostics counters, its
     estimate after the sample stamped `last_stamp` (None if that never came), the player's
-    summary."""
+    summary. All on ROS domain `domain_id`."""
     run_dir.mkdir()
-    graph = Graph(load_config(_graph_config(run_dir, params)), domain_id=DOMAIN_ID,
+    graph = Graph(load_config(_graph_config(run_dir, params)), domain_id=domain_id,
                   run_dir=run_dir)
     player = ManagedProcess(
         "player",
@@ -151,7 +150,8 @@ def replay(run_dir: Path, params: dict[str, object], last_stamp: float
     return counters, final, summary[0] if summary else ""
 
 
-def test_replayed_bag_through_live_estimator_matches_offline(tmp_path: Path) -> None:
+def test_replayed_bag_through_live_estimator_matches_offline(
+        tmp_path: Path, ros_domain: int) -> None:
     config = EstimateConfig()
     assert config.estimator == "rls"  # λ is a node parameter of rls
     expected = estimate_bag(BAG, config)
@@ -164,7 +164,7 @@ def test_replayed_bag_through_live_estimator_matches_offline(tmp_path: Path) -> 
     deadline = time.monotonic() + BUDGET_S
     for attempt in range(ATTEMPTS):
         counters, final, summary = replay(tmp_path / f"attempt-{attempt}",
-                                          node_parameters(config), stamps[-1])
+                                          node_parameters(config), stamps[-1], ros_domain)
         print(f"attempt {attempt}: {counters.get('samples')} samples; {summary}")
         assert counters["dropped_out_of_order"] == "0", counters
         assert counters["dropped_nonfinite"] == "0", counters

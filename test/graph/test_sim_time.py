@@ -15,18 +15,17 @@ from teleop_core import topics
 
 pytestmark = pytest.mark.ros
 
-DOMAIN_ID = 72
 RATE_HZ = 250.0
 LAG_PERIODS = 50
 """How far the probe may see the slave site behind the clock at the end (latency)."""
 
 
 @pytest.mark.parametrize("scale", [0.5, 3.0])
-def test_sim_time_graph_runs_in_lockstep(tmp_path: Path, scale: float) -> None:
+def test_sim_time_graph_runs_in_lockstep(tmp_path: Path, scale: float, ros_domain: int) -> None:
     config = load_config("sim-time")
     overrides = {"/master/sim": {"time_scale": scale, "motion_start": 0.2},
                  "/channel": {"forward.delay": 0.05, "backward.delay": 0.05}}
-    with Graph(config, domain_id=DOMAIN_ID, overrides=overrides,
+    with Graph(config, domain_id=ros_domain, overrides=overrides,
                run_dir=tmp_path / "logs") as g:
         g.wait_connected(30.0)
         clock: list[tuple[float, float]] = []

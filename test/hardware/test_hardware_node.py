@@ -1,7 +1,7 @@
 """teleop_hardware_node: every lifecycle transition and the safety paths, emulated drive in-process.
 
-Runs on its own rclpy context and DDS domain, localhost discovery only; every node, executor
-and bus opened here is closed by the fixtures.
+Runs on its own rclpy context and DDS domain (`ros_domain_module`), localhost discovery only;
+every node, executor and bus opened here is closed by the fixtures.
 """
 
 import math
@@ -35,28 +35,16 @@ from teleop_runtime.contract import CONTROL_QOS
 pytestmark = pytest.mark.ros
 
 SUCCESS = TransitionCallbackReturn.SUCCESS
-DOMAIN_ID = 47
-"""This file's DDS domain (others: test_bag_record_play 93)."""
-NO_DRIVE_DOMAIN_ID = 48
-"""Domain of the node processes that find no drive (they must not meet anything of ours)."""
 
 
 @pytest.fixture(scope="module")
-def context() -> Iterator[Context]:
-    saved = {k: os.environ.get(k) for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE")}
-    os.environ["ROS_DOMAIN_ID"] = str(DOMAIN_ID)
-    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+def context(ros_domain_module: int) -> Iterator[Context]:
     ctx = Context()
-    rclpy.init(context=ctx, domain_id=DOMAIN_ID)
+    rclpy.init(context=ctx, domain_id=ros_domain_module)
     try:
         yield ctx
     finally:
         rclpy.shutdown(context=ctx)
-        for key, value in saved.items():
-            if value is None:
-                os.environ.pop(key, None)
-            else:
-                os.environ[key] = value
 
 
 @dataclass
@@ -334,13 +322,13 @@ def test_role_selects_the_absolute_topics(make_site: Callable[..., Site]) -> Non
 
 
 def test_console_script_autostarts_and_stops_on_sigint(context: Context) -> None:
-    """`teleop_hardware_node` as its own process: states arrive here; SIGINT ends it cleanly."""
-    env = dict(os.environ, ROS_DOMAIN_ID=str(DOMAIN_ID), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    """`teleop_hardware_node` as its own process: states arrive here; SIGINT ends it cleanly.
+    It inherits the domain of `context` (`ros_domain_module`) from the environment."""
     proc = subprocess.Popen(
         [sys.executable, "-m", "teleop_hardware.node", "--ros-args", "-r", "__ns:=/slave",
          "-r", "__node:=hw_process", "-p", "emulate:=true", "-p", "can.interface:=virtual",
          "-p", "autostart:=true"],
-        env=env, stderr=subprocess.PIPE, text=True,
+        stderr=subprocess.PIPE, text=True,
     )
     listener = Node("listener", context=context)
     executor = EventsExecutor(context=context)
@@ -367,21 +355,20 @@ def test_console_script_autostarts_and_stops_on_sigint(context: Context) -> None
         listener.destroy_node()
 
 
+@pytest.mark.usefixtures("ros_domain")  # not the module's: it must not meet anything of ours
 @pytest.mark.parametrize("interface", ["virtual", "udp_multicast"])
 def test_autostart_without_a_drive_exits_with_a_clear_error(interface: str) -> None:
     """`teleop_hardware_node` with autostart and nobody answering on its bus: after asking for
     `connect_timeout_s`, one error line naming the node id and the SDO timeout, exit status 3,
     no traceback."""
     script = os.path.join(os.path.dirname(sys.executable), "teleop_hardware_node")
-    env = dict(os.environ, ROS_DOMAIN_ID=str(NO_DRIVE_DOMAIN_ID),
-               ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
     bus = (f"can.channel:=nobody-{uuid.uuid4().hex}" if interface == "virtual"
            else f"can.port:={random.randint(44000, 44999)}")  # no drive uses these ports
     proc = subprocess.Popen(
         [script, "--ros-args", "-r", "__ns:=/slave", "-r", "__node:=no_drive",
          "-p", f"can.interface:={interface}", "-p", bus, "-p", "node_id:=5",
          "-p", "connect_timeout_s:=1.5", "-p", "autostart:=true"],
-        env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+        stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
     )
     start = time.monotonic()
     try:

@@ -19,7 +19,6 @@ from teleop_core import topics
 
 pytestmark = pytest.mark.ros
 
-DOMAIN_ID = 62
 FORWARD_S = 0.05
 BACKWARD_S = 0.1
 TEXT_IN, TEXT_OUT = "/test/text", "/test/text_delayed"
@@ -28,7 +27,8 @@ TEXT_EVERY = 10
 even when a loaded machine delays the acknowledgements."""
 
 
-def test_relays_bytes_late_never_early_and_applies_new_models(tmp_path: Path) -> None:
+def test_relays_bytes_late_never_early_and_applies_new_models(
+        tmp_path: Path, ros_domain: int) -> None:
     config = tmp_path / "channel-test.yaml"
     config.write_text(
         "processes:\n  - {name: channel, executable: teleop_channel_node, node: /channel}\n",
@@ -36,7 +36,7 @@ def test_relays_bytes_late_never_early_and_applies_new_models(tmp_path: Path) ->
     routes = [f"{topics.SLAVE_COMMAND} {topics.REMOTE_SLAVE_COMMAND}", f"{TEXT_IN} {TEXT_OUT}"]
     overrides = {"/channel": {"forward.delay": FORWARD_S, "backward.delay": BACKWARD_S,
                               "forward.routes": routes, "statistics_period": 0.2}}
-    with Graph(load_config(config), domain_id=DOMAIN_ID, overrides=overrides,
+    with Graph(load_config(config), domain_id=ros_domain, overrides=overrides,
                run_dir=tmp_path / "logs") as g:
         node = g.node
         command_pub = node.create_publisher(JointState, topics.SLAVE_COMMAND, CONTROL_QOS)

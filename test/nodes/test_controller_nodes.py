@@ -23,14 +23,13 @@ from teleop_core import topics
 
 pytestmark = pytest.mark.ros
 
-DOMAIN_ID = 64
 DT = 1e-3
 STAMP_TOL = 1e-6
 """Stamps travel as integer nanoseconds: compare them to within a microsecond."""
 
 
 @pytest.fixture(scope="module")
-def graph(tmp_path_factory: pytest.TempPathFactory) -> Graph:
+def graph(tmp_path_factory: pytest.TempPathFactory, ros_domain_module: int) -> Graph:
     tmp = tmp_path_factory.mktemp("controllers")
     config = tmp / "controllers-test.yaml"
     config.write_text(
@@ -43,7 +42,7 @@ def graph(tmp_path_factory: pytest.TempPathFactory) -> Graph:
         "  /slave/device/state: [0, 1]\n  /slave/remote/slave_command: [0, 1]\n"
         "  /slave/device/command: [1, 0]\n  /slave/state: [1, 0]\n",
         encoding="utf-8")
-    with Graph(load_config(config), domain_id=DOMAIN_ID, run_dir=tmp / "logs") as g:
+    with Graph(load_config(config), domain_id=ros_domain_module, run_dir=tmp / "logs") as g:
         g.wait_connected(30.0)
         yield g
 

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-import os
 import subprocess
 import sys
 from pathlib import Path
@@ -15,12 +14,7 @@ from teleop_runtime.parameters import UNBOUNDED, descriptor
 
 pytestmark = pytest.mark.ros
 
-DOMAIN_ID = 61
 BIN = Path(sys.executable).parent
-
-
-def _env() -> dict[str, str]:
-    return dict(os.environ, ROS_DOMAIN_ID=str(DOMAIN_ID), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
 
 
 BAD = [
@@ -37,9 +31,10 @@ BAD = [
 ]
 
 
+@pytest.mark.usefixtures("ros_domain")  # the node processes inherit its environment
 def test_bad_values_exit_2_with_one_line() -> None:
     procs = [
-        (subprocess.Popen([str(BIN / exe), "--ros-args", "-p", arg], env=_env(),
+        (subprocess.Popen([str(BIN / exe), "--ros-args", "-p", arg],
                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True), exe, word)
         for exe, arg, word in BAD
     ]
@@ -58,7 +53,7 @@ def test_bad_values_exit_2_with_one_line() -> None:
                 proc.wait()
 
 
-def test_runtime_changes_are_validated(tmp_path: Path) -> None:
+def test_runtime_changes_are_validated(tmp_path: Path, ros_domain: int) -> None:
     config = tmp_path / "params-test.yaml"
     config.write_text(
         "description: two nodes for parameter tests\n"
@@ -66,7 +61,7 @@ def test_runtime_changes_are_validated(tmp_path: Path) -> None:
         "  - {name: channel, executable: teleop_channel_node, node: /channel}\n"
         "  - {name: master, executable: teleop_master_node, node: /master/controller}\n",
         encoding="utf-8")
-    with Graph(load_config(config), domain_id=DOMAIN_ID, run_dir=tmp_path / "logs") as g:
+    with Graph(load_config(config), domain_id=ros_domain, run_dir=tmp_path / "logs") as g:
         def results(node: str, **values: object) -> list[tuple[bool, str]]:
             return [(r.successful, r.reason) for r in g.set_parameters(node, values, 20.0)]
 

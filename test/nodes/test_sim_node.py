@@ -15,12 +15,11 @@ from teleop_runtime.contract import CONTROL_QOS
 
 pytestmark = pytest.mark.ros
 
-DOMAIN_ID = 63
 RATE_HZ = 500.0
 TIMEOUT_S = 0.05
 
 
-def test_device_holds_times_out_and_drops_bad_commands(tmp_path: Path) -> None:
+def test_device_holds_times_out_and_drops_bad_commands(tmp_path: Path, ros_domain: int) -> None:
     config = tmp_path / "sim-test.yaml"
     config.write_text(
         "processes:\n  - {name: sim, executable: teleop_sim_node, node: /master/sim}\n"
@@ -30,7 +29,7 @@ def test_device_holds_times_out_and_drops_bad_commands(tmp_path: Path) -> None:
     # about the device, and a slow start-up on a busy machine must not move it.
     overrides = {"/master/sim": {"rate_hz": RATE_HZ, "command_timeout": TIMEOUT_S,
                                  "motion_start": 600.0}}
-    with Graph(load_config(config), domain_id=DOMAIN_ID, overrides=overrides,
+    with Graph(load_config(config), domain_id=ros_domain, overrides=overrides,
                run_dir=tmp_path / "logs") as g:
         g.wait_connected(30.0)
         obs = observe(g, ["/master/device/state"])

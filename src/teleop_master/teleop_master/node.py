@@ -72,6 +72,8 @@ class MasterNode(Node):
         self.joint = p.get_str("joint") or "master"
         self.malformed_environment = 0
         self.remote_received = 0
+        self.stale_to_safe_s = math.nan
+        """Last safe transition: local time from the last accepted remote sample (s)."""
         self.environment_received = 0
         self.predictor_starts = 0
         """Times the observer-predictor (re)started from the delayed slave state."""
@@ -110,6 +112,7 @@ class MasterNode(Node):
             "safe": bool(self.safe_log.safe),
             "safe_transitions": self.safe_log.transitions,
             "safe_reason": self.safe_log.reason,
+            "stale_to_safe_s": self.stale_to_safe_s,
             "predictor_starts": self.predictor_starts,
             **c.device_guard.counters("device_"),
             "device_faulted": c.device_guard.faulted,
@@ -174,6 +177,10 @@ class MasterNode(Node):
                 JointSample(stamp, out.slave_position, out.slave_velocity, out.slave_force),
                 "slave"))
         if out.safe != self.safe_log.safe:
+            if out.safe:
+                # From the last sample the link accepted to this safe command (the device
+                # applies it from its next period).
+                self.stale_to_safe_s = now - self.controller.link.last_arrival
             self.safe_log.update(out.safe, "slave link stale: zero force, no slave command")
         return u
 

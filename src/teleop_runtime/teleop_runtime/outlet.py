@@ -71,28 +71,39 @@ class Outlet:
 
 
 class EvaluationOutlet(Outlet):
-    """An outlet whose stream is wanted only while subscribed or recorded (re-checked every
-    `recheck_s`); callers test `wanted` before encoding."""
+    """An outlet whose stream is wanted only while subscribed or recorded: callers test
+    `wanted` before encoding, and a message that only the recorder wants is not handed to
+    DDS at all (whether someone subscribes is re-checked every `recheck_s`)."""
 
-    __slots__ = ("_next_check", "_recheck_s", "_wanted")
+    __slots__ = ("_next_check", "_recheck_s", "_subscribed")
 
     def __init__(self, node: Node, msg_class: type, topic: str, qos: QoSProfile,
                  recheck_s: float = 0.25) -> None:
         super().__init__(node, msg_class, topic, qos)
         self._recheck_s = recheck_s
         self._next_check = -math.inf
-        self._wanted = False
+        self._subscribed = False
+
+    def _has_subscribers(self) -> bool:
+        now = time.monotonic()
+        if now >= self._next_check:
+            self._next_check = now + self._recheck_s
+            self._subscribed = self.publisher.get_subscription_count() > 0
+        return self._subscribed
 
     @property
     def wanted(self) -> bool:
         """True when the topic is recorded or has a subscriber."""
-        if self.tap is not None:
-            return True
-        now = time.monotonic()
-        if now >= self._next_check:
-            self._next_check = now + self._recheck_s
-            self._wanted = self.publisher.get_subscription_count() > 0
-        return self._wanted
+        return self.tap is not None or self._has_subscribers()
+
+    def publish(self, data: bytes) -> None:
+        """Publish to the subscribers (if any) and hand the bytes to the tap (if any)."""
+        if self._has_subscribers():
+            self.publisher.publish(data)
+        self.count += 1
+        tap = self.tap
+        if tap is not None:
+            tap(data)
 
 
 def outlets_of(node: Node) -> list[Outlet]:

@@ -3,9 +3,13 @@
 `DeviceBehaviour` is the device side of the command path, shared by the simulated device node
 (`teleop_sim.node`) and the emulated CiA 402 drive (`teleop_hardware.emulated_drive`):
 
-- **checks**: a command with a non-finite force or stamp, or with a stamp older than the last
-  accepted one, is dropped and counted (`dropped_nonfinite`, `dropped_out_of_order`);
-  accepted ones are counted in `commands`;
+- **checks** (`teleop_core.guards.SampleGuard`, the guard of every other input too): a
+  command with a non-finite force or stamp, a force beyond what the device can be commanded
+  (`plausibility`: twice its saturation), a stamp from the future (after the current device
+  period + `future_tolerance_s`) or not after the last accepted one, is dropped and counted
+  (`dropped_nonfinite`, `dropped_implausible`, `dropped_future`, `dropped_out_of_order`); a
+  rejected stamp never becomes the order reference; accepted ones are counted in
+  `commands`;
 - **zero-order hold**: the last accepted command stays in force until the next one;
 - **command timeout**: over a period that starts more than `command_timeout_s` after the
   start of the period in which the held command arrived, the device applies zero force, its
@@ -32,6 +36,15 @@ import math
 from collections import deque
 
 from teleop_core.errors import ConfigError
+from teleop_core.guards import Plausibility, Rejection, SampleGuard
+from teleop_core.samples import JointSample
+
+NO_FUTURE_CHECK_S = 1e9
+"""Default future tolerance: a billion seconds, no check (a device without a clock model)."""
+ANY_FINITE_COMMAND = Plausibility(kinematics=False)
+"""Command checks that accept every finite force (a device without a known limit)."""
+_NAN = math.nan
+_new = tuple.__new__
 
 
 class DeviceBehaviour:
@@ -40,13 +53,15 @@ class DeviceBehaviour:
 
     __slots__ = (
         "_arrival", "_held", "_held_stamp", "_latency", "_queue", "_timeout", "commands",
-        "dropped_nonfinite", "dropped_out_of_order", "zero_force",
+        "guard", "zero_force",
     )
 
-    def __init__(self, *, command_timeout_s: float = math.inf, setpoint_latency: int = 0
-                 ) -> None:
+    def __init__(self, *, command_timeout_s: float = math.inf, setpoint_latency: int = 0,
+                 plausibility: Plausibility = ANY_FINITE_COMMAND,
+                 future_tolerance_s: float = NO_FUTURE_CHECK_S) -> None:
         """`command_timeout_s` (s, > 0; inf: hold for ever), `setpoint_latency` (periods,
-        ≥ 0). ConfigError for values out of range."""
+        ≥ 0), the command checks (`Plausibility.for_command(device)`, a future tolerance in
+        s). ConfigError for values out of range."""
         if not isinstance(setpoint_latency, int) or setpoint_latency < 0:
             raise ConfigError(f"setpoint_latency must be an integer >= 0, got "
                               f"{setpoint_latency!r}")
@@ -55,10 +70,8 @@ class DeviceBehaviour:
         self.command_timeout_s = command_timeout_s
         self.commands = 0
         """Commands accepted."""
-        self.dropped_nonfinite = 0
-        """Commands dropped for a non-finite force or stamp."""
-        self.dropped_out_of_order = 0
-        """Commands dropped for a stamp older than the last accepted one."""
+        self.guard = SampleGuard(plausibility, future_tolerance_s)
+        """The command checks and their counters."""
         self.zero_force = False
         """True when the latest `period` replaced the held command by zero (timeout)."""
         self._held = 0.0
@@ -102,9 +115,23 @@ class DeviceBehaviour:
                               "known before it ends")
         return self._queue[0]
 
+    @property
+    def dropped_nonfinite(self) -> int:
+        """Commands dropped for a non-finite force or stamp."""
+        return self.guard.counts[Rejection.NONFINITE]
+
+    @property
+    def dropped_out_of_order(self) -> int:
+        """Commands dropped for a stamp not after the last accepted one."""
+        return self.guard.counts[Rejection.OUT_OF_ORDER]
+
     def reset(self) -> None:
         """Forget the held command and the forces waiting (as at power-up: zero force);
         the counters stay."""
+        old = getattr(self, "guard", None)
+        if old is not None:  # a fresh order reference, the same checks and counts
+            self.guard = SampleGuard(old.plausibility, old.future_tolerance_s)
+            self.guard.counts = old.counts
         self._held = 0.0
         self._held_stamp = -math.inf
         self._arrival = -math.inf
@@ -114,11 +141,11 @@ class DeviceBehaviour:
     def take(self, stamp: float, force_n: float, now: float) -> bool:
         """A command `force_n` (N) stamped `stamp` (s) arriving in the device period that
         started at `now` (s): held if finite and in order (True), else dropped and counted."""
-        if not (math.isfinite(force_n) and math.isfinite(stamp)):
-            self.dropped_nonfinite += 1
-            return False
-        if stamp < self._held_stamp:
-            self.dropped_out_of_order += 1
+        sample = _new(JointSample, (stamp, _NAN, _NAN, force_n, _NAN))
+        if stamp == self._held_stamp and math.isfinite(force_n) and (
+                self.guard.plausibility.violation(sample) is None):
+            pass  # a second command for the same period replaces the first
+        elif not self.guard.accept(sample, now):
             return False
         self._held = force_n
         self._held_stamp = stamp

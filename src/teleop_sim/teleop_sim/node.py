@@ -36,6 +36,7 @@ from rclpy.subscription import Subscription
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from teleop_core.device import LM2070
+from teleop_core.guards import DEFAULT_FUTURE_TOLERANCE_S, Plausibility
 from teleop_core.parameters import Param, Value
 from teleop_core.wire import decode_or_nan, encode_joint_state, encode_wrench
 from teleop_runtime.composition import DeviceController
@@ -182,7 +183,7 @@ class SimNode(Node):
         self.stepped = not self.publish_clock and bool(
             self.get_parameter("use_sim_time").value
         )
-        self._state_pub = Outlet(
+        self._state_pub = EvaluationOutlet(
             self, JointState,
             topics.MASTER_DEVICE_STATE if master else topics.SLAVE_DEVICE_STATE, CONTROL_QOS,
         )
@@ -205,13 +206,16 @@ class SimNode(Node):
         self.base: float | None = None
         self.behaviour = DeviceBehaviour(
             command_timeout_s=p.get_float("command_timeout"),
-            setpoint_latency=p.get_int("setpoint_latency"))
+            setpoint_latency=p.get_int("setpoint_latency"),
+            plausibility=Plausibility.for_command(LM2070),
+            future_tolerance_s=DEFAULT_FUTURE_TOLERANCE_S)
         """Command checks, hold, timeout and setpoint latency, on device time (the stamps)."""
         self.overruns = 0
         self.samples = 0
         self._epoch = p.get_float("epoch")
         self._wall_period = self.dt / p.get_float("time_scale")
         self._next_wall = math.nan
+        self._pace = time.perf_counter if self.publish_clock else time.time
         self._safe_log = TransitionLog(self, f"{self.role} device")
         Diagnostics(self, f"{self.get_fully_qualified_name()}", self.counters)
 
@@ -233,8 +237,7 @@ class SimNode(Node):
         b = self.behaviour
         return {
             "samples": self.samples, "overruns": self.overruns, "commands": b.commands,
-            "dropped_nonfinite": b.dropped_nonfinite,
-            "dropped_out_of_order": b.dropped_out_of_order,
+            **b.guard.counters(),
             "zero_force": bool(self._safe_log.safe), "stamp": self.stamp,
         }
 
@@ -283,7 +286,9 @@ class SimNode(Node):
             clock.clock = to_time(stamp)
             self._clock_pub.publish_message(clock)
         sample = reading.sample._replace(stamp=stamp)
-        self._state_pub.publish(encode_joint_state(sample, self.joint))
+        if self._controller is None or self._state_pub.wanted:
+            # In-process the controller gets the sample directly: published for observers.
+            self._state_pub.publish(encode_joint_state(sample, self.joint))
         if self._truth_pub.wanted:
             self._truth_pub.publish(encode_wrench(stamp, reading.external_force_n, self.joint))
         controller = self._controller
@@ -305,16 +310,21 @@ class SimNode(Node):
         """Paced modes: run the periods that are due; the time to the next one (s)."""
         if self.stepped:
             return 0.1
-        wall = time.perf_counter()
+        # Real time paces on the ROS (system) clock the stamps are on, so that a stamp is never
+        # ahead of the receivers' clocks (their guards drop future samples) however the
+        # monotonic clock drifts; simulated time paces on the monotonic clock.
+        pace = self._pace
+        wall = pace()
         if self.base is None:
-            self._start(0.0 if self.publish_clock else now_s(self))
-            self._next_wall = wall + self._wall_period
+            start = 0.0 if self.publish_clock else now_s(self)
+            self._start(start)
+            self._next_wall = (wall if self.publish_clock else start) + self._wall_period
             return self._wall_period
         if wall >= self._next_wall:
             periods = 1 + int((wall - self._next_wall) / self._wall_period)
             self._tick(periods)
             self._next_wall += periods * self._wall_period
-        return self._next_wall - time.perf_counter()
+        return self._next_wall - pace()
 
 
 def component(

@@ -56,6 +56,8 @@ class SlaveNode(Node):
         self.joint = p.get_str("joint") or "slave"
         self.steps = 0
         self.remote_received = 0
+        self.stale_to_safe_s = math.nan
+        """Last safe transition: local time from the last accepted remote sample (s)."""
         self._command_pub = EvaluationOutlet(self, JointState, topics.SLAVE_DEVICE_COMMAND,
                                              CONTROL_QOS)
         self._state_pub = Outlet(self, JointState, topics.SLAVE_STATE, CONTROL_QOS)
@@ -90,6 +92,7 @@ class SlaveNode(Node):
             "safe": bool(self.safe_log.safe),
             "safe_transitions": self.safe_log.transitions,
             "safe_reason": self.safe_log.reason,
+            "stale_to_safe_s": self.stale_to_safe_s,
             **c.device_guard.counters("device_"),
             "device_faulted": c.device_guard.faulted,
             **c.link.counters("remote_"),
@@ -135,6 +138,10 @@ class SlaveNode(Node):
         for listener in self._state_listeners:
             listener(out.state)
         if out.safe != self.safe_log.safe:
+            if out.safe:
+                # From the last sample the link accepted to this safe command (the device
+                # applies it from its next period).
+                self.stale_to_safe_s = now - self.controller.link.last_arrival
             self.safe_log.update(out.safe, "command link stale: holding position")
         return u
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import sys
 from pathlib import Path
@@ -57,6 +58,7 @@ def run(args: argparse.Namespace) -> int:
     from teleop_core.errors import ConfigError
 
     from teleop_bringup.experiment import export
+    from teleop_bringup.experiment.figures import FigureWorker
     from teleop_bringup.experiment.metrics import compute_metrics
     from teleop_bringup.experiment.runner import run as run_loop
     from teleop_bringup.experiment.scenarios import scenario
@@ -71,13 +73,15 @@ def run(args: argparse.Namespace) -> int:
     if not 0.0 < args.bag_rate <= 1.0 / setup.dt:
         raise ConfigError(f"--bag-rate {args.bag_rate:g}: must be in (0, {1.0 / setup.dt:g}] Hz")
     long_run = setup.duration_s >= 5.0 and sys.stderr.isatty()
-    recording = run_loop(setup, _progress if long_run else None)
-    metrics = compute_metrics(recording)
-    written = export.write_outputs(
-        recording, metrics, out,
-        bag_rate_hz=None if args.no_bag else args.bag_rate,
-        figures=not args.no_figures,
-    )
+    with contextlib.ExitStack() as stack:
+        figures = None if args.no_figures else stack.enter_context(FigureWorker())
+        recording = run_loop(setup, _progress if long_run else None)
+        metrics = compute_metrics(recording)
+        written = export.write_outputs(
+            recording, metrics, out,
+            bag_rate_hz=None if args.no_bag else args.bag_rate,
+            figures=figures if figures is not None else False,
+        )
     if args.json:
         print(json.dumps(export.json_safe(metrics), indent=2))
     else:

@@ -9,7 +9,7 @@ from typing import Any
 
 import numpy as np
 import numpy.typing as npt
-from teleop_bringup.experiment.figures import response_figure
+from teleop_bringup.experiment.figures import FigureWorker, response_figure
 from teleop_bringup.experiment.runner import Recording
 from teleop_core.bag.writer import JOINT_STATE, WRENCH_STAMPED, BagWriter
 from teleop_core.errors import ConfigError
@@ -118,17 +118,21 @@ def write_outputs(
     out: Path,
     *,
     bag_rate_hz: float | None,
-    figures: bool,
+    figures: bool | FigureWorker,
 ) -> list[Path]:
-    """Write metrics.json (with the resolved settings), the figure and the bag into `out`."""
+    """Write metrics.json (with the resolved settings), the figure and the bag into `out`
+    (`figures`: a `FigureWorker` draws it next to the bag, True here, False not at all)."""
     out.mkdir(parents=True, exist_ok=True)
     written = []
     metrics_path = out / METRICS_FILE
     document = {"metrics": metrics, "settings": rec.setup.settings}
     metrics_path.write_text(json.dumps(json_safe(document), indent=2) + "\n", encoding="utf-8")
     written.append(metrics_path)
-    if figures:
+    drawn = figures.draw(rec, out / FIGURE_FILE) if isinstance(figures, FigureWorker) else None
+    if figures is True:
         written.append(response_figure(rec, out / FIGURE_FILE))
     if bag_rate_hz is not None:
         written.append(write_bag(rec, out / BAG_DIR, bag_rate_hz))
+    if drawn is not None:
+        written.append(drawn.result())
     return written

@@ -2,11 +2,20 @@
 
 from __future__ import annotations
 
+import multiprocessing
+from collections.abc import Mapping
+from concurrent.futures import Future, ProcessPoolExecutor
 from pathlib import Path
+from types import TracebackType
+from typing import Any, Self
 
 import numpy as np
 from teleop_bringup.experiment.metrics import paired_master
 from teleop_bringup.experiment.runner import Recording
+
+FIGURE_SIGNALS = ("t", "echo", "q_m", "v_m", "f_operator", "f_environment", "f_s", "f_s_hat",
+                  "q_s", "q_s_hat", "v_s")
+"""The recorded signals the response figure draws."""
 
 PLOT_BUCKETS = 1500
 """Points per curve drawn: a curve of more samples is drawn as the minimum and maximum of
@@ -46,14 +55,23 @@ def _row(axes: np.ndarray, t: np.ndarray, curves: list[tuple[np.ndarray, str]],
         ax.grid(True, alpha=0.3)
 
 
-def response_figure(rec: Recording, path: Path) -> Path:
-    """Force, position and velocity responses with their errors, paired across the delay."""
-    # matplotlib (most of a second to import) is loaded by the first figure drawn, not with the
-    # module, so that runs which draw nothing never import it.
+def _pyplot() -> Any:
+    """matplotlib's pyplot on the Agg backend, imported on first use (most of a second): runs
+    that draw nothing never import it."""
     import matplotlib  # noqa: PLC0415 - deferred until a figure is drawn (see above)
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt  # noqa: PLC0415 - deferred until a figure is drawn
+
+    return plt
+
+
+def response_figure(rec: Recording | Mapping[str, np.ndarray], path: Path,
+                    title: str = "") -> Path:
+    """Force, position and velocity responses with their errors, paired across the delay."""
+    plt = _pyplot()
+    if isinstance(rec, Recording):
+        title = title or rec.setup.scenario
     t = rec["t"]
     q_m, _ = paired_master(rec, "q_m")
     v_m, _ = paired_master(rec, "v_m")
@@ -71,10 +89,36 @@ def response_figure(rec: Recording, path: Path) -> Path:
          rec["v_s"] - v_m, "Velocity", "mm/s", 1e3)
     for ax in axes[2]:
         ax.set_xlabel("time (s)")
-    fig.suptitle(rec.setup.scenario)
+    fig.suptitle(title)
     # Fixed margins: `tight_layout` measures every tick label's extent (a second per figure).
     fig.subplots_adjust(left=0.06, right=0.985, bottom=0.06, top=0.93, wspace=0.16,
                         hspace=0.22)
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
+
+
+class FigureWorker:
+    """Draws the response figure in a second process, so that on a multi-core machine the
+    figure (matplotlib's import and its drawing, about two closed-loop seconds) overlaps the
+    closed loop and the bag instead of following them. Start it before the loop."""
+
+    def __init__(self) -> None:
+        self._pool = ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("fork"))
+        self._pool.submit(_pyplot)  # import while the caller runs its loop
+
+    def draw(self, rec: Recording, path: Path) -> Future[Path]:
+        """Draw `rec`'s figure into `path` (the signals are sent over, not the setup)."""
+        signals = {name: rec[name] for name in FIGURE_SIGNALS}
+        return self._pool.submit(response_figure, signals, path, rec.setup.scenario)
+
+    def close(self) -> None:
+        """Wait for the figure and stop the worker."""
+        self._pool.shutdown(wait=True)
+
+    def __enter__(self) -> Self:
+        return self
+
+    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
+                 tb: TracebackType | None) -> None:
+        self.close()

@@ -27,6 +27,7 @@ force); a passive loop keeps it ≥ 0 (it cannot return more than it received), 
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
@@ -42,7 +43,8 @@ def _rms(x: np.ndarray) -> float:
     return float(np.sqrt(np.mean(np.square(x)))) if x.size else math.nan
 
 
-def paired_master(rec: Recording, name: str) -> tuple[np.ndarray, np.ndarray]:
+def paired_master(rec: Recording | Mapping[str, np.ndarray], name: str
+                  ) -> tuple[np.ndarray, np.ndarray]:
     """Master signal `name` at each slave sample's echo time, and the mask of valid samples."""
     t, echo = rec["t"], rec["echo"]
     valid = np.isfinite(echo) & (echo >= t[0]) & (echo <= t[-1])
