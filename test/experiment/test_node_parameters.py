@@ -91,3 +91,15 @@ def test_settings_without_a_live_counterpart_are_refused() -> None:
     with pytest.raises(ConfigError, match="backing_material"):
         live_parameters(scenario("material-change").resolve([]))
     node_parameters(scenario("material-change").resolve([]))  # offline: fine
+
+
+def test_params_command_prints_a_params_file(capsys: pytest.CaptureFixture[str]) -> None:
+    from teleop_bringup.cli import main
+
+    assert main(["params", "thesis-6.2.2", "--set", "predictor=off",
+                 "--set", "control_rate_hz=1000"]) == 0
+    doc = yaml.safe_load(capsys.readouterr().out)
+    assert doc[MASTER]["ros__parameters"]["predictor"] is False
+    assert doc[SLAVE]["ros__parameters"]["motion.convergence_position"] == 0.0
+    assert doc[SLAVE]["ros__parameters"]["rate_hz"] == 1000.0
+    assert main(["params", "material-change"]) == 2  # backing_material: not live

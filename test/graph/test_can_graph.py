@@ -49,7 +49,6 @@ from teleop_runtime.diagnostics import DIAGNOSTICS_TOPIC
 
 pytestmark = pytest.mark.ros
 
-DOMAIN_ID = 75
 DURATION_S = 6.0
 """Scenario span: rest until 1 s, then the operator's A(1 − cos) pushes the slave into the
 sponge at 10 mm from about 1.5 s on."""
@@ -85,12 +84,13 @@ for the run's metrics to count. The probe runs under normal scheduling below the
 graph; on two loaded cores it can be starved for 100-500 ms at a time (seen: 17-44 % of the
 samples in a `can` run), and the metrics of such a run measure the gaps, not the loop."""
 POSITION_BAND_M = 0.1e-3
-"""|RMSE_can − RMSE_default| allowed for position tracking (m) at TEST_RATE_HZ: 2.4× the range
-of `default` (0.884–0.925 mm over 6 runs), 1.3× that of `can` (0.878–0.956 mm). Without the
-setpoint latency in `default` the difference is ≈ 0.4 mm (docs/hardware.md)."""
+"""|RMSE_can − RMSE_default| allowed for position tracking (m). Set at 250 Hz (the rate of the
+eight-process `can` graph): 2.4× the range of `default` (0.884–0.925 mm over 6 runs), 1.3×
+that of `can` (0.878–0.956 mm); without the setpoint latency in `default` the difference was
+≈ 0.4 mm. Not re-derived at 1 kHz: no `can` run reached the comparison (docs/hardware.md)."""
 FORCE_BAND_N = 0.1
 """|RMSE_can − RMSE_default| allowed for force transparency (N): 1.7× the range of `can`
-(1.162–1.220 N over the same runs; `default` 1.184–1.193 N)."""
+(1.162–1.220 N over the same 250 Hz runs; `default` 1.184–1.193 N)."""
 
 
 @dataclasses.dataclass
@@ -160,7 +160,7 @@ def _spans(t: np.ndarray, mask: np.ndarray) -> list[tuple[float, float]]:
             for a, b in zip(edges[::2], edges[1::2], strict=True)]
 
 
-def _run(name: str, rate: float, tmp_path: Path) -> Run:
+def _run(name: str, rate: float, tmp_path: Path, domain_id: int) -> Run:
     """One DURATION_S run of config `name` with every node at `rate` Hz."""
     config = load_config(name)
     params: dict[str, dict[str, Any]] = {}
@@ -175,7 +175,7 @@ def _run(name: str, rate: float, tmp_path: Path) -> Run:
     config = _with_params(config, params, run_dir / "test.params.yaml")
     setup = build_teleoperation("thesis-6.2.5-2",
                                 scenario_values(config.params, DURATION_S, rate))
-    with Graph(config, domain_id=DOMAIN_ID, run_dir=run_dir) as g:
+    with Graph(config, domain_id=domain_id, run_dir=run_dir) as g:
         counts: dict[str, list[tuple[float, int]]] = {n: [] for n in DEVICES[name]}
         published: dict[str, list[tuple[float, int]]] = {n: [] for n in DEVICES[name]}
         safety: dict[str, list[tuple[float, bool, int]]] = {n: [] for n in CONTROLLERS}
@@ -202,8 +202,11 @@ def _run(name: str, rate: float, tmp_path: Path) -> Run:
         took += g.spin_until(lambda: all(r and not r[-1][1] for r in safety.values()), 20.0,
                              "both controllers out of their safe state")
         statuses = watch(g)
-        obs = observe(g, JOINT_TOPICS, WRENCH_TOPICS)
+        # The epoch first: at 1 kHz the probe's seven streams would queue its parameter
+        # responses behind thousands of samples (seen: set_parameters timing out after 10 s).
+        # The scenario starts START_DELAY_S later, time enough for the subscriptions to match.
         epoch = g.start_scenario()
+        obs = observe(g, JOINT_TOPICS, WRENCH_TOPICS)
         start = time.monotonic()
         cpu0 = {n: _cpu_s(proc.pid) for n, proc in g.processes.items()}
         g.spin_until(lambda: g.now() >= epoch + DURATION_S + TAIL_S, DURATION_S + 20.0,
@@ -276,19 +279,19 @@ def _run(name: str, rate: float, tmp_path: Path) -> Run:
     return Run(metrics, rates, engaged, coverage, consumed)
 
 
-def test_can_graph_matches_the_sim_graph(tmp_path: Path) -> None:
+def test_can_graph_matches_the_sim_graph(tmp_path: Path, ros_domain: int) -> None:
     rate = TEST_RATE_HZ
     assert rate <= rate_hz(load_config("can"))
     runs = {}
     for name in ("default", "can"):
-        run = _run(name, rate, tmp_path / "1")
+        run = _run(name, rate, tmp_path / "1", ros_domain)
         if min(run.coverage.values()) < MIN_COVERAGE or not all(run.engaged.values()):
             # The probe was starved, or a controller stalled past its watchdog: the metrics
             # measure the machine's scheduling, not the graph. Measure once more; a second
             # such run fails below.
             print(f"{name}: probe coverage {run.coverage}, engaged {run.engaged}: "
                   "measuring again")
-            run = _run(name, rate, tmp_path / "2")
+            run = _run(name, rate, tmp_path / "2", ros_domain)
         runs[name] = run
     sim, can = runs["default"], runs["can"]
 

@@ -2,7 +2,7 @@
 
 An extra node on the graph's domain (the harness's probe) publishes well-formed but absurd,
 future-stamped and mis-shaped messages into the running default graph, one case after
-another, while the probe records both device command streams. For every case: no actuator
+another, while the probe records what both devices applied. For every case: no actuator
 is commanded beyond what the scenario's own contact needs (the medium sponge stays under
 5 N) for more than 100 ms in all, no command is non-finite, both sites are back to normal
 within 1 s of the last hostile message, and no process restarts or exits.
@@ -194,7 +194,9 @@ def _attack(g: Graph, obs: Observation, case: Case) -> tuple[float, float]:
 def _check(obs: Observation, case: Case, first: float, last: float) -> list[str]:
     """What went wrong in [first, last + RECOVERY_S] (stamps are wall time here)."""
     problems = []
-    window = [s for topic in (topics.MASTER_DEVICE_COMMAND, topics.SLAVE_DEVICE_COMMAND)
+    # What the actuators applied, as the devices report it (the command topics would also
+    # carry the attacker's own messages).
+    window = [s for topic in (topics.MASTER_DEVICE_STATE, topics.SLAVE_DEVICE_STATE)
               for s in obs.joint[topic] if first <= s.stamp <= last + RECOVERY_S]
     if not all(math.isfinite(s.effort) for s in window):
         problems.append("a non-finite command")
@@ -226,7 +228,8 @@ def _run(tmp_path: Path, domain: int, config: str, cases: list[Case]) -> None:
         g.wait_connected(60.0)
         obs = observe(g, [topics.MASTER_DEVICE_COMMAND, topics.SLAVE_DEVICE_COMMAND,
                           topics.SLAVE_STATE, topics.REMOTE_SLAVE_STATE,
-                          topics.REMOTE_SLAVE_COMMAND, topics.SLAVE_DEVICE_STATE])
+                          topics.REMOTE_SLAVE_COMMAND, topics.SLAVE_DEVICE_STATE,
+                          topics.MASTER_DEVICE_STATE])
         status = watch(g)
         g.start_scenario()
         g.spin_until(lambda: any(s.effort != 0.0 for s in obs.joint[

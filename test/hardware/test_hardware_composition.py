@@ -2,13 +2,13 @@
 
 The drive client delivers samples on python-can's notifier thread; the controller must only
 ever run on the executor thread, get every sample in order, and only while the node is active.
-Emulated drive in-process on a `virtual` bus, own rclpy context and DDS domain.
+Emulated drive in-process on a `virtual` bus, own rclpy context and DDS domain
+(`ros_domain_module`).
 """
 
 from __future__ import annotations
 
 import math
-import os
 import threading
 import time
 import uuid
@@ -28,8 +28,6 @@ from teleop_runtime.composition import DeviceController, LocalDevice
 pytestmark = pytest.mark.ros
 
 SUCCESS = TransitionCallbackReturn.SUCCESS
-DOMAIN_ID = 49
-"""This file's DDS domain (test_hardware_node: 47, 48)."""
 
 
 class Controller:
@@ -51,19 +49,13 @@ class Controller:
 
 
 @pytest.fixture(scope="module")
-def context() -> Iterator[Context]:
-    saved = os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE")
-    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+def context(ros_domain_module: int) -> Iterator[Context]:
     ctx = Context()
-    rclpy.init(context=ctx, domain_id=DOMAIN_ID)
+    rclpy.init(context=ctx, domain_id=ros_domain_module)
     try:
         yield ctx
     finally:
         rclpy.shutdown(context=ctx)
-        if saved is None:
-            os.environ.pop("ROS_AUTOMATIC_DISCOVERY_RANGE", None)
-        else:
-            os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = saved
 
 
 @pytest.fixture

@@ -46,6 +46,10 @@ def graph(tmp_path_factory: pytest.TempPathFactory, ros_domain_module: int) -> G
         g.wait_connected(30.0)
         yield g
 
+PAST_S = 0.2
+"""The rig's stamps start this far in the past: a few dozen periods of k·DT ahead of the
+start stay behind the nodes' clocks (samples from the future are dropped, docs/nodes.md)."""
+
 
 class Rig:
     """The test side: fake devices and remote streams, and what the nodes answer."""
@@ -61,7 +65,10 @@ class Rig:
         self.status = watch(g)
         g.spin_once(0.5)
 
-    def send(self, topic: str, sample: JointSample, joint: str = "x") -> None:
+    def send(self, topic: str, sample: JointSample) -> None:
+        # The device streams carry the site's joint (the controllers check the layout).
+        joint = "master" if topic == topics.MASTER_DEVICE_STATE else (
+            "slave" if topic == topics.SLAVE_DEVICE_STATE else "x")
         self.pubs[topic].publish(encode_joint_state(sample, joint))
 
     def got(self, topic: str) -> list[JointSample]:
@@ -87,14 +94,14 @@ def rig(graph: Graph) -> Rig:
 
 def test_master_safe_until_slave_arrives_then_tracks_and_goes_safe_again(rig: Rig) -> None:
     device, remote = topics.MASTER_DEVICE_STATE, topics.REMOTE_SLAVE_STATE
-    t = time.time()
+    t = time.time() - PAST_S  # stamps never from the future (the guards drop those)
     for k in range(20):  # no slave state yet: zero force, no slave command
         stamp = t + k * DT
         rig.send(device, JointSample(stamp, 0.001, 0.0, 0.0))
         assert rig.answered(topics.MASTER_DEVICE_COMMAND, stamp).effort == 0.0
     assert not rig.got(topics.SLAVE_COMMAND)
 
-    t = time.time()
+    t = time.time() - PAST_S  # stamps never from the future (the guards drop those)
     for k in range(40):  # the slave lags 1 mm behind: the law pulls it forward
         stamp = t + k * DT
         rig.send(remote, JointSample(stamp - 0.3, 0.0, 0.0, 0.0, stamp - 0.3))
@@ -133,7 +140,7 @@ def test_master_safe_until_slave_arrives_then_tracks_and_goes_safe_again(rig: Ri
 
 def test_slave_holds_without_commands_and_echoes_when_commanded(rig: Rig) -> None:
     device, remote = topics.SLAVE_DEVICE_STATE, topics.REMOTE_SLAVE_COMMAND
-    t = time.time()
+    t = time.time() - PAST_S  # stamps never from the future (the guards drop those)
     for k in range(20):  # no command: hold at 2 mm, pushing back from 2.5 mm, no echo
         stamp = t + k * DT
         rig.send(device, JointSample(stamp, 0.002 if k == 0 else 0.0025, 0.0, 0.0))

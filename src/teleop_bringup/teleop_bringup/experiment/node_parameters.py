@@ -7,7 +7,7 @@ ROS-free builder keyed by the ROS parameter names (`teleop_master.config.master_
 themselves: they map their settings to those parameters here and build through the same
 builders, so a graph that runs with these parameters runs the same laws as `teleop
 experiment` (test/experiment/test_node_parameters.py checks the `default` graph against
-thesis-6.2.5-2). `teleop params SCENARIO` prints them as a ROS 2 params file.
+thesis-6.2.5-2). `teleop params SCENARIO [--set k=v]` prints them as a ROS 2 params file.
 
 Cross-node rules live here, once: without the observer-predictor (`predictor=off`) there are
 no convergence terms (4.25/4.26 belong to its structure), at the master *and* at the slave.
