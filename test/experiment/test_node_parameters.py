@@ -13,7 +13,9 @@ from teleop_bringup.experiment.node_parameters import (
     CHANNEL,
     ESTIMATOR,
     MASTER,
+    MASTER_SIM,
     SLAVE,
+    SLAVE_SIM,
     TABLES,
     live_parameters,
     node_parameters,
@@ -25,6 +27,7 @@ from teleop_core.errors import ConfigError
 from teleop_core.parameters import Values, values_of
 from teleop_estimator.config import environment_estimator
 from teleop_master.config import master_config, rendering_config
+from teleop_sim.config import simulated_site
 from teleop_slave.config import slave_config
 
 
@@ -46,12 +49,28 @@ def _estimator_state(values: Values) -> dict[str, Any]:
     return {k: v for k, v in vars(estimator).items() if isinstance(v, int | float | str | bool)}
 
 
+DEVICE_ONLY = {"command_timeout", "setpoint_latency", "publish_clock", "time_scale", "epoch",
+               "joint"}
+"""Sim parameters of the live device's timing and naming, not of the simulated site (the
+offline runner's devices always get their command in time)."""
+
+
+def _site(values: dict[str, Any]) -> dict[str, Any]:
+    return {k: v for k, v in values.items() if k not in DEVICE_ONLY}
+
+
 def test_default_graph_and_its_offline_scenario_configure_every_node_alike() -> None:
     config = load_config("default")
     live = _params_files(config.params)
     offline = node_parameters(scenario_values(config.params, 12.0, 1000.0))
     for node, table in TABLES.items():
-        assert values_of(table, live[node]) == values_of(table, offline[node]), node
+        assert _site(values_of(table, live[node])) == _site(values_of(table, offline[node])), node
+    for node in (MASTER_SIM, SLAVE_SIM):  # the same plant, load and random streams
+        live_site = Values(values_of(TABLES[node], live[node]))
+        device, _ = simulated_site(live_site)
+        again, _ = simulated_site(node_values(offline, node))
+        forces = [device.advance(0.5, 1e-3).sample for _ in range(300)]
+        assert forces == [again.advance(0.5, 1e-3).sample for _ in range(300)], node
     live_master, offline_master = Values(values_of(TABLES[MASTER], live[MASTER])), node_values(
         offline, MASTER)
     assert master_config(live_master) == master_config(offline_master)
@@ -88,9 +107,11 @@ def test_predictor_off_is_one_law_live_and_offline() -> None:
 
 
 def test_settings_without_a_live_counterpart_are_refused() -> None:
-    with pytest.raises(ConfigError, match="backing_material"):
-        live_parameters(scenario("material-change").resolve([]))
-    node_parameters(scenario("material-change").resolve([]))  # offline: fine
+    values = scenario("thesis-6.2.5-2").resolve(["rendering.source=ground_truth"])
+    with pytest.raises(ConfigError, match="ground_truth"):
+        live_parameters(values)
+    node_parameters(values)  # offline: fine
+    live_parameters(scenario("material-change").resolve([]))  # the backing material is live too
 
 
 def test_params_command_prints_a_params_file(capsys: pytest.CaptureFixture[str]) -> None:
@@ -102,4 +123,4 @@ def test_params_command_prints_a_params_file(capsys: pytest.CaptureFixture[str])
     assert doc[MASTER]["ros__parameters"]["predictor"] is False
     assert doc[SLAVE]["ros__parameters"]["motion.convergence_position"] == 0.0
     assert doc[SLAVE]["ros__parameters"]["rate_hz"] == 1000.0
-    assert main(["params", "material-change"]) == 2  # backing_material: not live
+    assert main(["params", "thesis-6.2.5-2", "--set", "rendering.source=ground_truth"]) == 2

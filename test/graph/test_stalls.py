@@ -21,7 +21,7 @@ from teleop_bringup.graph import Graph, load_config, watch
 pytestmark = pytest.mark.ros
 
 SHORT_S = 0.02
-"""Freeze length: well inside the 40 ms stale timeout, with room for scheduling."""
+"""Freeze length: well inside the 35 ms stale timeout, with room for scheduling."""
 LONG_S = 0.3
 
 

@@ -4,7 +4,7 @@
 /**:
   ros__parameters:
     rate_hz: 1000.0
-    stale_timeout: 0.04
+    stale_timeout: 0.035
     seed: 1
 /master/sim:
   ros__parameters:
@@ -14,14 +14,14 @@
     frequency: 0.5
     motion_start: 1.0
     reference_duration: 12.0
-    command_timeout: 0.04
+    command_timeout: 0.035
 /slave/sim:
   ros__parameters:
     role: slave
     material: medium_sponge
     contact_position: 0.01
     contact_start: 0.0
-    command_timeout: 0.04
+    command_timeout: 0.035
 /master/controller:
   ros__parameters:
     mode: bilateral

@@ -24,9 +24,9 @@ from teleop_core.guards import (
     SampleGuard,
 )
 
-STALE_TIMEOUT_S = 0.04
+STALE_TIMEOUT_S = 0.035
 """Default link watchdog (s): nothing accepted from the other site for this long puts a site in
-its safe state. 40 ms leaves 10 ms of the 50 ms promise (safe within 50 ms of the last good
+its safe state. 35 ms leaves 15 ms of the 50 ms promise (safe within 50 ms of the last good
 sample) for the device period in which the change is noticed, the one in which the safe
 command is applied, and scheduling (docs/nodes.md, "Safe states")."""
 

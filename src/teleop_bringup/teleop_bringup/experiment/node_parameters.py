@@ -24,6 +24,8 @@ from teleop_core.errors import ConfigError
 from teleop_core.parameters import Value, Values, values_of
 from teleop_estimator.config import PARAMETERS as ESTIMATOR_PARAMETERS
 from teleop_master.config import PARAMETERS as MASTER_PARAMETERS
+from teleop_sim.config import PARAMETERS as SIM_PARAMETERS
+from teleop_sim.config import validate as validate_site
 from teleop_slave.config import PARAMETERS as SLAVE_PARAMETERS
 
 MASTER_SIM = "/master/sim"
@@ -36,8 +38,8 @@ CHANNEL = "/channel"
 NodeParameters = dict[str, dict[str, Value]]
 """Node name (/ns/name) → parameter → value."""
 
-TABLES = {MASTER: MASTER_PARAMETERS, SLAVE: SLAVE_PARAMETERS, ESTIMATOR: ESTIMATOR_PARAMETERS,
-          CHANNEL: CHANNEL_PARAMETERS}
+TABLES = {MASTER_SIM: SIM_PARAMETERS, SLAVE_SIM: SIM_PARAMETERS, MASTER: MASTER_PARAMETERS,
+          SLAVE: SLAVE_PARAMETERS, ESTIMATOR: ESTIMATOR_PARAMETERS, CHANNEL: CHANNEL_PARAMETERS}
 """Parameter tables of the nodes whose configuration the offline runner builds."""
 
 
@@ -116,6 +118,8 @@ def node_parameters(values: Mapping[str, Value]) -> NodeParameters:
         "contact_position": _float(values, "contact_position"),
         "contact_start": _float(values, "contact_start"),
         "hard_material": values["hard_material"], "hard_start": _float(values, "hard_start"),
+        "backing_material": values["backing_material"],
+        "backing_depth": _float(values, "backing_depth"),
     }
     return {MASTER_SIM: master_sim, SLAVE_SIM: slave_sim, MASTER: master, SLAVE: site,
             ESTIMATOR: estimator, CHANNEL: channel}
@@ -123,9 +127,6 @@ def node_parameters(values: Mapping[str, Value]) -> NodeParameters:
 
 def live_parameters(values: Mapping[str, Value]) -> NodeParameters:
     """`node_parameters`, ConfigError for a scenario the live nodes cannot run as set."""
-    if values["backing_material"]:
-        raise ConfigError("backing_material has no live counterpart (teleop_sim_node models one "
-                          "material and its replacement at hard_start)")
     if values["rendering.source"] != "estimate":
         raise ConfigError("rendering.source=ground_truth is an offline reference only")
     return node_parameters(values)
@@ -133,4 +134,5 @@ def live_parameters(values: Mapping[str, Value]) -> NodeParameters:
 
 def node_values(parameters: NodeParameters, node: str) -> Values:
     """The complete, checked parameter values of `node` (its table's defaults overlaid)."""
-    return Values(values_of(TABLES[node], parameters.get(node, {})))
+    validate = validate_site if TABLES[node] is SIM_PARAMETERS else None
+    return Values(values_of(TABLES[node], parameters.get(node, {}), validate))

@@ -17,7 +17,9 @@ import numpy as np
 from teleop_bringup.experiment.node_parameters import (
     ESTIMATOR,
     MASTER,
+    MASTER_SIM,
     SLAVE,
+    SLAVE_SIM,
     node_parameters,
     node_values,
 )
@@ -32,7 +34,6 @@ from teleop_bringup.experiment.settings import (
 from teleop_channel.delay_line import DelayLine
 from teleop_channel.delay_models import build_delay_model
 from teleop_core.control.bilateral import BilateralGains, MotionGains
-from teleop_core.device import LM2070
 from teleop_core.errors import ConfigError
 from teleop_core.estimation.contact_models import CONTACT_MODELS
 from teleop_core.estimation.detection import DEFAULT_THRESHOLD_N
@@ -53,16 +54,13 @@ from teleop_master.controller import (
     RenderPoint,
 )
 from teleop_master.rendering import EstimatedEnvironment, RenderingConfig
+from teleop_sim.config import simulated_site
 from teleop_sim.environments import MATERIALS, Environment, scenario_environment
 from teleop_sim.operators import (
     REFERENCE_KINDS,
-    Delayed,
-    ImpedanceOperator,
     Reference,
     operator_reference,
 )
-from teleop_sim.plant import LinearMotor
-from teleop_sim.site import SimulatedDevice
 from teleop_slave.config import slave_config
 from teleop_slave.controller import SlaveController
 
@@ -281,16 +279,11 @@ def build_teleoperation(name: str, values: Mapping[str, Value]) -> Setup:
     rngs = [np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(6)]
     amplitude = float(values["amplitude"])
     motion_start = float(values["motion_start"])
-    reference = Delayed(_reference(values, rngs[4]), motion_start)
-    hand = ImpedanceOperator(reference, stiffness=float(values["operator.stiffness"]),
-                             damping=float(values["operator.damping"]))
-    master_device = SimulatedDevice(LinearMotor(LM2070, rate_hz=SIM_RATE_HZ, rng=rngs[0]), hand)
-    slave_device = SimulatedDevice(
-        LinearMotor(LM2070, rate_hz=SIM_RATE_HZ, rng=rngs[1]), _environment(values)
-    )
-    # The controllers, the estimator and the rendering are built from the nodes' parameters
-    # through the nodes' own builders (one configuration source per role).
+    # The devices, the controllers, the estimator and the rendering are built from the nodes'
+    # parameters through the nodes' own builders (one configuration source per role).
     params = node_parameters(values)
+    master_device, _ = simulated_site(node_values(params, MASTER_SIM))
+    slave_device, _ = simulated_site(node_values(params, SLAVE_SIM))
     master_values = node_values(params, MASTER)
     master_config = build_master_config(master_values)
     feedback = master_config.force_feedback
