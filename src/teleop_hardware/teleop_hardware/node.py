@@ -41,6 +41,12 @@ from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 from teleop_core.device import LM2070, THESIS_FORCE_LIMIT_N
 from teleop_core.errors import TeleopError
+from teleop_core.guards import (
+    DEFAULT_FUTURE_TOLERANCE_S,
+    Plausibility,
+    Rejection,
+    SampleGuard,
+)
 from teleop_core.parameters import Param, Value
 from teleop_core.samples import JointSample
 from teleop_core.wire import decode_or_nan, encode_joint_state
@@ -163,10 +169,11 @@ class HardwareDeviceNode(LifecycleNode):
         self._controller: DeviceController | None = None
         self._handoff: deque[JointSample] = deque(maxlen=HANDOFF_DEPTH)
         self._serve_pending = False
-        self._last_command_stamp = -math.inf
         self._next_drop_warning = -math.inf
-        self.dropped_nonfinite = 0
-        self.dropped_out_of_order = 0
+        self._now = ros_clock(self)
+        self.command_guard = _command_guard(p.get_float("force_limit_n"))
+        """Checks of the force commands (teleop_core.guards): finite, within twice the force
+        limit, not from the future, in order; renewed at each configure."""
         self.published = 0
         """device/state samples published (topic and in-process paths)."""
         self.served = 0
@@ -235,8 +242,7 @@ class HardwareDeviceNode(LifecycleNode):
         """What /diagnostics reports."""
         client = self._client
         values: dict[str, float | int | str | bool] = {
-            "dropped_nonfinite": self.dropped_nonfinite,
-            "dropped_out_of_order": self.dropped_out_of_order,
+            **self.command_guard.counters(),
             "safe": self.is_safe(),
             "published": self.published,
             "in_process": self._controller is not None,
@@ -281,7 +287,7 @@ class HardwareDeviceNode(LifecycleNode):
             self._release()
             return TransitionCallbackReturn.FAILURE
         self.last_error = None
-        self._last_command_stamp = -math.inf
+        self.command_guard = _command_guard(self.params.get_float("force_limit_n"))
         self._state_pub = self.create_lifecycle_publisher(
             JointState, self._state_topic, CONTROL_QOS
         )
@@ -377,6 +383,16 @@ class HardwareDeviceNode(LifecycleNode):
 
     # -- in-process controller ------------------------------------------------------------
 
+    @property
+    def dropped_nonfinite(self) -> int:
+        """Force commands dropped as non-finite."""
+        return self.command_guard.counts[Rejection.NONFINITE]
+
+    @property
+    def dropped_out_of_order(self) -> int:
+        """Force commands dropped for a stamp not after the last accepted one."""
+        return self.command_guard.counts[Rejection.OUT_OF_ORDER]
+
     def attach_controller(self, controller: DeviceController) -> None:
         """Serve `controller` in this process (`LocalDevice`, see the module docstring): each
         drive sample goes to its `control` on the executor thread, and the force it returns
@@ -435,18 +451,15 @@ class HardwareDeviceNode(LifecycleNode):
         client = self._client
         if client is None:
             return
-        if not (math.isfinite(stamp) and math.isfinite(effort)):
-            self.dropped_nonfinite += 1
-        elif stamp < self._last_command_stamp:
-            self.dropped_out_of_order += 1
-        else:
-            self._last_command_stamp = stamp
+        if self.command_guard.accept(
+                JointSample(stamp, math.nan, math.nan, effort), self._now()):
             client.command(effort)
             return
         now = time.monotonic()
         if now >= self._next_drop_warning:  # rclpy's own throttle costs a stack walk per call
             self._next_drop_warning = now + 1.0
-            self._log.warning("force command dropped (non-finite or out of order)")
+            self._log.warning("force command dropped (non-finite, implausible, from the "
+                              "future or out of order)")
 
     def _on_sample(self, sample: JointSample) -> None:
         """Notifier thread: publish the sample, or hand it to the in-process controller."""
@@ -477,6 +490,12 @@ class HardwareDeviceNode(LifecycleNode):
 class AutostartError(Exception):
     """`autostart` could not bring the drive up. Deliberately not a `TeleopError`: `run` maps
     those to the bad-parameter status, and this one has its own (`EXIT_AUTOSTART_FAILED`)."""
+
+
+def _command_guard(force_limit_n: float) -> SampleGuard:
+    """The guard of a drive's force commands (at most twice its force limit)."""
+    return SampleGuard(Plausibility(force_max_n=2.0 * force_limit_n, kinematics=False),
+                       DEFAULT_FUTURE_TOLERANCE_S)
 
 
 def autostart(node: HardwareDeviceNode) -> None:
