@@ -20,7 +20,7 @@ from collections.abc import Callable
 from builtin_interfaces.msg import Time
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from teleop_core.wire import fields_to_stamp, stamp_fields
+from teleop_core.wire import fields_to_stamp, ns_to_stamp, stamp_fields
 
 CONTROL_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST,
@@ -50,7 +50,7 @@ CLOCK_QOS = QoSProfile(
 
 def now_s(node: Node) -> float:
     """The node's ROS time (system time, or /clock with use_sim_time), seconds."""
-    return float(node.get_clock().now().nanoseconds) * 1e-9
+    return ns_to_stamp(node.get_clock().now().nanoseconds)
 
 
 def ros_clock(node: Node) -> Callable[[], float]:
@@ -62,7 +62,7 @@ def ros_clock(node: Node) -> Callable[[], float]:
     if not node.get_parameter("use_sim_time").value:
         return time.time
     clock = node.get_clock()
-    return lambda: float(clock.now().nanoseconds) * 1e-9
+    return lambda: ns_to_stamp(clock.now().nanoseconds)
 
 
 def to_time(seconds: float) -> Time:

@@ -25,13 +25,14 @@ from rosbags.interfaces import (
     QosTime,
 )
 from teleop_core.bag import BagWriter
+from teleop_core.wire import ns_fields
 
 from teleop_runtime.outlet import Outlet, Tap, watch_outlets
 from teleop_runtime.session import Session
 
 
 def _qos_time(duration: Duration) -> QosTime:
-    sec, nsec = divmod(int(duration.nanoseconds), 1_000_000_000)
+    sec, nsec = ns_fields(int(duration.nanoseconds))
     return QosTime(sec, nsec)
 
 
