@@ -293,8 +293,7 @@ class Graph:
                 self.result.escalated[name] = proc.escalated
         self._stop_probe()
         if self._parts and self.record is not None:
-            parts, self._parts = [p for p in self._parts if (p / "metadata.yaml").exists()
-                                  or p.exists()], []
+            parts, self._parts = [p for p in self._parts if p.exists()], []
             self.recorded = merge_bags(parts, self.record, self.record_topics)
             for part in parts:
                 shutil.rmtree(part, ignore_errors=True)

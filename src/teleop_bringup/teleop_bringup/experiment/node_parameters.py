@@ -43,33 +43,20 @@ TABLES = {MASTER_SIM: SIM_PARAMETERS, SLAVE_SIM: SIM_PARAMETERS, MASTER: MASTER_
 """Parameter tables of the nodes whose configuration the offline runner builds."""
 
 
-def _float(values: Mapping[str, Value], key: str) -> float:
-    value = values[key]
-    if isinstance(value, bool) or not isinstance(value, int | float):
-        raise ConfigError(f"setting {key} = {value!r} is not a number")
-    return float(value)
-
-
-def _int(values: Mapping[str, Value], key: str) -> int:
-    value = values[key]
-    if isinstance(value, bool) or not isinstance(value, int):
-        raise ConfigError(f"setting {key} = {value!r} is not an integer")
-    return value
-
-
 def node_parameters(values: Mapping[str, Value]) -> NodeParameters:
     """The parameters of every node for resolved scenario settings (those the nodes have:
     `live_parameters` refuses settings the live graph cannot reproduce)."""
+    v = Values(values)
     predictor = bool(values["predictor"])
     site: dict[str, Value] = {
-        "rate_hz": _float(values, "control_rate_hz"),
-        "dob_cutoff": _float(values, "dob_cutoff"),
-        "rfob_cutoff": _float(values, "rfob_cutoff"),
-        "stale_timeout": _float(values, "stale_timeout"),
+        "rate_hz": v.get_float("control_rate_hz"),
+        "dob_cutoff": v.get_float("dob_cutoff"),
+        "rfob_cutoff": v.get_float("rfob_cutoff"),
+        "stale_timeout": v.get_float("stale_timeout"),
         "motion.convergence_position":
-            _float(values, "motion.convergence_position") if predictor else 0.0,
+            v.get_float("motion.convergence_position") if predictor else 0.0,
         "motion.convergence_velocity":
-            _float(values, "motion.convergence_velocity") if predictor else 0.0,
+            v.get_float("motion.convergence_velocity") if predictor else 0.0,
     }
     master: dict[str, Value] = {
         **site,
@@ -77,49 +64,49 @@ def node_parameters(values: Mapping[str, Value]) -> NodeParameters:
         "predictor": predictor,
         "force_feedback": values["force_feedback"],
         "render_point": values["render_point"],
-        "predictor_cutoff": _float(values, "predictor_cutoff"),
-        **{f"bilateral.{name}": _float(values, f"bilateral.{name}")
+        "predictor_cutoff": v.get_float("predictor_cutoff"),
+        **{f"bilateral.{name}": v.get_float(f"bilateral.{name}")
            for name in BilateralGains.__dataclass_fields__},
-        "motion.position_gain": _float(values, "motion.position_gain"),
-        "motion.velocity_gain": _float(values, "motion.velocity_gain"),
+        "motion.position_gain": v.get_float("motion.position_gain"),
+        "motion.velocity_gain": v.get_float("motion.velocity_gain"),
         "passivity": bool(values["passivity"]),
         "rendering.model": values["estimator.model"],
-        "rendering.smoothing": _float(values, "rendering.smoothing"),
+        "rendering.smoothing": v.get_float("rendering.smoothing"),
     }
     estimator: dict[str, Value] = {
         "model": values["estimator.model"],
         "estimator": values["estimator.estimator"],
-        "forgetting": _float(values, "estimator.forgetting"),
+        "forgetting": v.get_float("estimator.forgetting"),
         "directional_forgetting": bool(values["estimator.directional_forgetting"]),
-        "window": _int(values, "estimator.window"),
-        "contact_threshold": _float(values, "estimator.contact_threshold"),
+        "window": v.get_int("estimator.window"),
+        "contact_threshold": v.get_float("estimator.contact_threshold"),
         "contact_latch": values["estimator.contact_latch"],
-        "standstill_speed": _float(values, "estimator.standstill_speed"),
-        "force_lag": _float(values, "rfob_cutoff") if values["estimator.force_lag"] else 0.0,
-        "publish_period": _float(values, "estimate_period"),
+        "standstill_speed": v.get_float("estimator.standstill_speed"),
+        "force_lag": v.get_float("rfob_cutoff") if values["estimator.force_lag"] else 0.0,
+        "publish_period": v.get_float("estimate_period"),
     }
-    channel: dict[str, Value] = {"seed": _int(values, "seed")}
+    channel: dict[str, Value] = {"seed": v.get_int("seed")}
     for direction in ("forward", "backward"):
         for key, spec in DELAY_PARAMETERS.items():
             value = values[f"{direction}.{key}"]
             channel[f"{direction}.{key}"] = value if isinstance(spec.default, str) else float(
                 value)  # type: ignore[arg-type]
-    sim = {"rate_hz": _float(values, "control_rate_hz"), "seed": _int(values, "seed")}
+    sim = {"rate_hz": v.get_float("control_rate_hz"), "seed": v.get_int("seed")}
     master_sim: dict[str, Value] = {
         **sim, "role": "master", "reference": values["reference"],
-        "amplitude": _float(values, "amplitude"), "frequency": _float(values, "frequency"),
-        "reference_duration": _float(values, "duration"),
-        "motion_start": _float(values, "motion_start"),
-        "operator.stiffness": _float(values, "operator.stiffness"),
-        "operator.damping": _float(values, "operator.damping"),
+        "amplitude": v.get_float("amplitude"), "frequency": v.get_float("frequency"),
+        "reference_duration": v.get_float("duration"),
+        "motion_start": v.get_float("motion_start"),
+        "operator.stiffness": v.get_float("operator.stiffness"),
+        "operator.damping": v.get_float("operator.damping"),
     }
     slave_sim: dict[str, Value] = {
         **sim, "role": "slave", "material": values["material"],
-        "contact_position": _float(values, "contact_position"),
-        "contact_start": _float(values, "contact_start"),
-        "hard_material": values["hard_material"], "hard_start": _float(values, "hard_start"),
+        "contact_position": v.get_float("contact_position"),
+        "contact_start": v.get_float("contact_start"),
+        "hard_material": values["hard_material"], "hard_start": v.get_float("hard_start"),
         "backing_material": values["backing_material"],
-        "backing_depth": _float(values, "backing_depth"),
+        "backing_depth": v.get_float("backing_depth"),
     }
     return {MASTER_SIM: master_sim, SLAVE_SIM: slave_sim, MASTER: master, SLAVE: site,
             ESTIMATOR: estimator, CHANNEL: channel}
