@@ -299,3 +299,42 @@ def test_interleaved_rows_are_checked(tmp_path: Path) -> None:
         w.write_interleaved(ns[:0], [("/master/state", columns[0][1].part(0, 0))])
         w.write_interleaved(ns, [columns[0]])
     assert _metadata(tmp_path / "b")["message_count"] == 10
+
+
+def test_batches_write_the_file_that_single_writes_write(tmp_path: Path) -> None:
+    """Batches of mixed topics, sizes and times (a recorder's taps, several MCAP chunks'
+    worth) give the per-message bag byte for byte."""
+    rng = np.random.default_rng(3)
+    topics = ["/a", "/b", "/c"]
+    messages = []
+    t = 1_000_000_000
+    for k in range(40_000):
+        t += int(rng.integers(0, 400_000))
+        topic = topics[int(rng.integers(0, 3))]
+        messages.append((topic, t, bytes(rng.integers(0, 256, int(rng.integers(8, 200)),
+                                                      dtype=np.uint8)) + k.to_bytes(4, "little")))
+    for name in ("single", "batches"):
+        with BagWriter(tmp_path / name / "bag") as w:
+            for topic in topics:
+                w.add_topic(topic, JOINT)
+            if name == "single":
+                for message in messages:
+                    w.write_raw(*message)
+            else:
+                w.write_many([])
+                for a in range(0, len(messages), 257):
+                    w.write_many(messages[a:a + 257])
+    single = (tmp_path / "single" / "bag" / "bag.mcap").read_bytes()
+    assert len(single) > 3 * 2**20  # several chunks
+    assert (tmp_path / "batches" / "bag" / "bag.mcap").read_bytes() == single
+    assert ((tmp_path / "batches" / "bag" / "metadata.yaml").read_text()
+            == (tmp_path / "single" / "bag" / "metadata.yaml").read_text())
+
+
+def test_batches_are_checked(tmp_path: Path) -> None:
+    with BagWriter(tmp_path / "b") as w:
+        w.add_topic("/a", JOINT)
+        with pytest.raises(BagError, match="not added"):
+            w.write_many([("/a", 1, b"x"), ("/b", 2, b"y")])
+        with pytest.raises(BagError, match="negative"):
+            w.write_many([("/a", -1, b"x")])

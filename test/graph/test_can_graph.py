@@ -239,12 +239,6 @@ def _run(name: str, rate: float, tmp_path: Path) -> Run:
     return Run(metrics, rates, engaged, coverage)
 
 
-@pytest.mark.skip(reason=(
-    "open (issue: composed site processes): since the site processes were composed, the "
-    "`default` half of this comparison runs its simulators at 214-221 of 250 periods/s on two "
-    "cores with the 8-process `can` graph's CPU left over (1 of 1 run after the change; it "
-    "passed at 250 Hz before), below MIN_RATE_FRACTION; the composed 1 kHz `can` graph does "
-    "not fit the cores at all (docs/hardware.md). Not loosened: skipped until it fits."))
 def test_can_graph_matches_the_sim_graph(tmp_path: Path) -> None:
     rate = TEST_RATE_HZ
     assert rate <= rate_hz(load_config("can"))

@@ -16,7 +16,6 @@ from collections.abc import Callable
 from pathlib import Path
 
 import pytest
-from live import STARVES
 from teleop_bringup.graph import Graph, load_config, observe
 from teleop_core.samples import JointSample
 
@@ -71,7 +70,6 @@ def _wait_past(g: Graph, streams: list[list[JointSample]], t: float) -> None:
                  "the streams to continue after the kill")
 
 
-@pytest.mark.xfail(strict=False, reason=STARVES)
 def test_kill_and_restart(tmp_path: Path, ros_domain: int) -> None:
     overrides = {
         "/channel": {"forward.delay": DELAY_S, "backward.delay": DELAY_S},

@@ -22,7 +22,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
-from live import STARVES
 from sensor_msgs.msg import JointState
 from teleop_bringup.graph import Graph, Observation, load_config, observe, watch
 from teleop_core.samples import EnvironmentEstimate, JointSample
@@ -251,11 +250,9 @@ def _run(tmp_path: Path, domain: int, config: str, cases: list[Case]) -> None:
     assert not problems, "\n".join(problems)
 
 
-@pytest.mark.xfail(strict=False, reason=STARVES)
 def test_hostile_remote_streams_never_move_an_actuator(tmp_path: Path, ros_domain: int) -> None:
     _run(tmp_path, ros_domain, "default", _remote_cases())
 
 
-@pytest.mark.xfail(strict=False, reason=STARVES)
 def test_hostile_device_streams_never_move_an_actuator(tmp_path: Path, ros_domain: int) -> None:
     _run(tmp_path, ros_domain, SPLIT_SLAVE_DEVICE, _device_cases())

@@ -26,7 +26,6 @@ from pathlib import Path
 import pytest
 import yaml
 from diagnostic_msgs.msg import DiagnosticArray
-from live import STARVES
 from sensor_msgs.msg import JointState
 from teleop_bringup.estimate import EstimateConfig, estimate_bag
 from teleop_bringup.graph import Graph, ManagedProcess, load_config, observe, stop_processes
@@ -151,7 +150,6 @@ def replay(run_dir: Path, params: dict[str, object], last_stamp: float, domain_i
     return counters, final, summary[0] if summary else ""
 
 
-@pytest.mark.xfail(strict=False, reason=STARVES)
 def test_replayed_bag_through_live_estimator_matches_offline(
         tmp_path: Path, ros_domain: int) -> None:
     config = EstimateConfig()

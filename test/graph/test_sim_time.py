@@ -7,7 +7,6 @@ import time
 from pathlib import Path
 
 import pytest
-from live import STARVES
 from rosgraph_msgs.msg import Clock
 from teleop_bringup.graph import Graph, load_config, observe
 from teleop_runtime.contract import CLOCK_QOS, from_time
@@ -21,7 +20,6 @@ LAG_PERIODS = 50
 """How far the probe may see the slave site behind the clock at the end (latency)."""
 
 
-@pytest.mark.xfail(strict=False, reason=STARVES)
 @pytest.mark.parametrize("scale", [0.5, 3.0])
 def test_sim_time_graph_runs_in_lockstep(tmp_path: Path, scale: float, ros_domain: int) -> None:
     config = load_config("sim-time")

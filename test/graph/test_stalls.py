@@ -16,7 +16,6 @@ import time
 from pathlib import Path
 
 import pytest
-from live import STARVES
 from teleop_bringup.graph import Graph, load_config, watch
 
 pytestmark = pytest.mark.ros
@@ -40,7 +39,6 @@ def _counters(status: dict[str, dict[str, str]]) -> tuple[int, int, int]:
             int(slave["safe_transitions"]))
 
 
-@pytest.mark.xfail(strict=False, reason=STARVES)
 def test_short_stalls_leave_the_predictor_alone_long_ones_are_safe(
         tmp_path: Path, ros_domain: int) -> None:
     graph = Graph(load_config("default"), domain_id=ros_domain, run_dir=tmp_path / "logs",

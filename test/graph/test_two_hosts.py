@@ -31,7 +31,6 @@ from typing import Any
 
 import numpy as np
 import pytest
-from live import STARVES
 from teleop_bringup.graph import Graph, ManagedProcess, load_config, stop_processes
 
 pytestmark = pytest.mark.ros
@@ -160,7 +159,6 @@ def _diagnostics(data: dict[str, Any], name: str, start: float, end: float) -> l
     return [values for t, n, values in data["diagnostics"] if n == name and start <= t <= end]
 
 
-@pytest.mark.xfail(strict=False, reason=STARVES)
 def test_master_and_slave_sites_on_two_hosts(tmp_path: Path) -> None:
     graph = Graph(load_config("default"), domain_id=DOMAIN_ID, run_dir=tmp_path)
     env = _env()

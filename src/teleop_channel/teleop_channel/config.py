@@ -16,10 +16,14 @@ from teleop_channel.delay_models import DELAY_PARAMETERS, build_delay_model
 from teleop_channel.routes import DEFAULT_ROUTES, DIRECTIONS, RouteSpec
 
 DELIVERY_TOLERANCE_S = 2e-4
-"""Default `delivery_tolerance` (s). A 1 kHz stream delayed by D arrives and falls due on the
-same period grid, so the relay wakes once per period and direction instead of twice when it
-may deliver a message a little before or after its due time: half the wake-ups of the
-channel process, at a delay error of at most ±0.2 ms (docs/network.md)."""
+"""Default `delivery_tolerance` (s). The relay wakes when the earliest delivery is due and then
+delivers, in both directions, what falls due within the tolerance: the two directions of a
+1 kHz exchange, each on its site's period grid, share a wake-up when their grids lie within
+±0.2 ms, at a delay error of at most −0.2 ms (docs/network.md)."""
+
+INPUT_PERIOD_S = 1e-3
+"""Default `input_period` (s): the relay's wake-up when nothing is due. Arrivals are taken at
+every wake with their reception time, so only a delay shorter than this is affected."""
 
 
 def _param_table() -> list[Param]:
@@ -29,8 +33,11 @@ def _param_table() -> list[Param]:
         Param("statistics_period", 1.0, "period of /channel/statistics (s)", 0.01, 3600.0,
               read_only=True, reason="the timer is created at start-up"),
         Param("delivery_tolerance", DELIVERY_TOLERANCE_S, "a message is delivered up to this "
-              "much before or after its due time when that saves a wake-up of the relay "
+              "much before its due time when that saves a wake-up of the relay "
               "(s; 0 = exactly when due)", 0.0, 0.01),
+        Param("input_period", INPUT_PERIOD_S, "longest a received message waits before the "
+              "relay takes it when no delivery is due (s); a delay shorter than this can be "
+              "delivered up to this much late", 1e-4, 0.1),
     ]
     for direction in DIRECTIONS:
         what = "master → slave" if direction == "forward" else "slave → master"

@@ -2,16 +2,19 @@
 
 Each route takes one topic's serialized messages (raw subscription, no deserialization) into
 its direction's `DelayLine` and publishes the bytes on the destination topic when they are
-due. One line per direction (`forward`: master → slave, `backward`: slave → master), with the
-delay model of `build_delay_model` from the parameters `forward.<key>` / `backward.<key>`
-(every key of `DELAY_PARAMETERS`), changeable while running: a new model applies to messages
-sent afterwards, messages in flight keep their delivery time.
+due. The routes' subscriptions are polled (`teleop_runtime.inputs`): the relay wakes only when
+a delivery is due (or every `input_period` when nothing is), takes what arrived in between and
+schedules it from its reception time, so an arrival costs a `take`, not a wake-up. One line
+per direction (`forward`: master → slave, `backward`: slave → master), with the delay model
+of `build_delay_model` from the parameters `forward.<key>` / `backward.<key>` (every key
+of `DELAY_PARAMETERS`), changeable while running: a new model applies to messages sent
+afterwards, messages in flight keep their delivery time.
 
 A route is ``"SOURCE DESTINATION [TYPE [QOS]]"``: without TYPE the message type and the QoS
 (reliability, durability) are taken from the source's publishers once they appear in the graph;
 QOS names a `teleop_core.contract` profile (control, environment, event). The main loop sleeps
-in `spin_once` until the next due delivery (`DelayLine.next_due`) or the next message, and the
-delivered delay is measured at the moment of publication, so the statistics carry the real
+in `spin_once` until the next due delivery (`DelayLine.next_due`) or at most `input_period`, and
+the delivered delay is measured at the moment of publication, so the statistics carry the real
 delay error. `/channel/statistics` (DiagnosticArray, 1 Hz) reports per direction what the path
 did: sent, delivered, lost, duplicated, reordered, delay and delay-error percentiles (s);
 the service `~/reset_statistics` (std_srvs/Trigger) starts them afresh.
@@ -34,6 +37,7 @@ from teleop_core.errors import ConfigError
 from teleop_core.parameters import Value
 from teleop_runtime.contract import CONTROL_QOS, ENVIRONMENT_QOS, EVENT_QOS, ros_clock
 from teleop_runtime.diagnostics import status
+from teleop_runtime.inputs import PolledInput, destroy_inputs
 from teleop_runtime.outlet import Outlet
 from teleop_runtime.parameters import Parameters
 from teleop_runtime.session import Component, Session, run
@@ -53,8 +57,6 @@ QOS_PROFILES: dict[str, QoSProfile] = {
 """Route QoS by name (`teleop_channel.routes.QOS_NAMES`)."""
 DISCOVERY_PERIOD_S = 0.1
 """How often unresolved routes look for their source's type in the graph (s)."""
-IDLE_TIMEOUT_S = 0.1
-"""Longest sleep of the main loop when nothing is in flight (s)."""
 
 
 def _message_class(msg_type: str) -> type:
@@ -72,6 +74,7 @@ class Route:
         self.spec = spec
         self.direction = direction
         self.publisher: Outlet | None = None
+        self.input: PolledInput | None = None
 
 
 class ChannelNode(Node):
@@ -101,6 +104,7 @@ class ChannelNode(Node):
         self._stats_pub = Outlet(self, DiagnosticArray, topics.CHANNEL_STATISTICS, EVENT_QOS)
         self.create_timer(p.get_float("statistics_period"), self.publish_statistics)
         self._tolerance = p.get_float("delivery_tolerance")
+        self._input_period = p.get_float("input_period")
         self.create_service(Trigger, "~/reset_statistics", self._reset_statistics)
         self._resolve()
 
@@ -110,6 +114,8 @@ class ChannelNode(Node):
     def _apply(self, changed: Mapping[str, Value]) -> None:
         if "delivery_tolerance" in changed:
             self._tolerance = self.params.get_float("delivery_tolerance")
+        if "input_period" in changed:
+            self._input_period = self.params.get_float("input_period")
         for direction in DIRECTIONS:
             if any(name.startswith(direction + ".") for name in changed):
                 self.lines[direction].set_model(self._model(direction))
@@ -139,13 +145,26 @@ class ChannelNode(Node):
         self._pending = still
 
     def _connect(self, route: Route, msg_class: type, qos: QoSProfile) -> None:
-        line = self.lines[route.direction]
         route.publisher = Outlet(self, msg_class, route.spec.destination, qos)
+        route.input = PolledInput(self, msg_class, route.spec.source, qos, self._now)
 
-        def relay(data: bytes) -> None:
-            line.push((route, data), self._now())
+    def _take_arrivals(self) -> None:
+        """Schedule what the routes received since the last wake, per direction in order of
+        reception (so a constant-delay line stays a FIFO)."""
+        for direction, line in self.lines.items():
+            arrived = [(arrival, i, route, data)
+                       for route in self.routes
+                       if route.direction == direction and route.input is not None
+                       for i, (data, arrival) in enumerate(route.input.take())]
+            if len(arrived) > 1:
+                arrived.sort(key=_arrival_order)
+            for arrival, _, route, data in arrived:
+                line.push((route, data), arrival)
 
-        self.create_subscription(msg_class, route.spec.source, relay, qos, raw=True)
+    def destroy_node(self) -> None:
+        """Destroy the node and its polled inputs."""
+        destroy_inputs(self)
+        super().destroy_node()
 
     def _reset_statistics(
         self, request: Trigger.Request, response: Trigger.Response
@@ -174,19 +193,21 @@ class ChannelNode(Node):
         self._stats_pub.publish_message(msg)
 
     def wake(self) -> float:
-        """Deliver what is due; the time (s) until the next delivery, at most IDLE_TIMEOUT_S."""
+        """Take the arrivals, deliver what is due; the time (s) until the next delivery, at
+        most `input_period`."""
+        self._take_arrivals()
         now = self._now()
         tolerance = self._tolerance
-        timeout = IDLE_TIMEOUT_S
+        timeout = self._input_period
         for line in self.lines.values():
-            # Awake anyway (an arrival): deliver what falls due within the tolerance too; the
-            # next wake-up may come the tolerance late, when an arrival may take it along.
+            # Awake anyway (a delivery of the other direction): deliver what falls due within
+            # the tolerance too, rather than wake up again for it.
             for route, data in line.pop_due(now + tolerance):
                 assert route.publisher is not None
                 route.publisher.publish(data)
             due = line.next_due()
             if due is not None:
-                timeout = min(timeout, due + tolerance - now)
+                timeout = min(timeout, due - now)
         if self._pending:
             wall = time.monotonic()
             if wall >= self._next_discovery:
@@ -194,6 +215,10 @@ class ChannelNode(Node):
                 self._resolve()
             timeout = min(timeout, DISCOVERY_PERIOD_S)
         return timeout
+
+
+def _arrival_order(entry: tuple[float, int, Route, bytes]) -> tuple[float, int]:
+    return entry[0], entry[1]
 
 
 def _matching_qos(offered: QoSProfile) -> QoSProfile:

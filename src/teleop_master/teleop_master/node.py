@@ -34,6 +34,7 @@ from teleop_core.wire import MalformedMessageError, decode_environment, encode_j
 from teleop_core.wire.checked import decode_checked
 from teleop_runtime.contract import CONTROL_QOS, ENVIRONMENT_QOS, ros_clock
 from teleop_runtime.diagnostics import Diagnostics, TransitionLog
+from teleop_runtime.inputs import PolledInput, destroy_inputs
 from teleop_runtime.outlet import EvaluationOutlet, Outlet
 from teleop_runtime.parameters import Parameters
 from teleop_runtime.session import Component, Session, run
@@ -85,9 +86,8 @@ class MasterNode(Node):
         self._prediction_pub = EvaluationOutlet(self, JointState, SLAVE_PREDICTION, CONTROL_QOS)
         self._device_sub: Subscription | None = self.create_subscription(
             JointState, topics.MASTER_DEVICE_STATE, self._on_device, CONTROL_QOS, raw=True)
-        self.create_subscription(
-            JointState, topics.REMOTE_SLAVE_STATE, self._on_slave_state, CONTROL_QOS,
-            raw=True)
+        self._slave_state_input = PolledInput(self, JointState, topics.REMOTE_SLAVE_STATE,
+                                              CONTROL_QOS, self._now)
         self.create_subscription(
             JointState, topics.REMOTE_ENVIRONMENT, self._on_environment, ENVIRONMENT_QOS,
             raw=True)
@@ -143,6 +143,8 @@ class MasterNode(Node):
     def control(self, sample: JointSample) -> float | None:
         """One control period on a device sample; publishes the device command and the
         slave command, returns the force command (N), None when the sample was dropped."""
+        for data, arrival in self._slave_state_input.take():
+            self._on_slave_state(data, arrival)
         now = self._now()
         predictor = self.controller.predictor
         started = predictor is not None and predictor.started
@@ -184,16 +186,20 @@ class MasterNode(Node):
             self.safe_log.update(out.safe, "slave link stale: zero force, no slave command")
         return u
 
-    def _on_slave_state(self, data: bytes) -> None:
+    def _on_slave_state(self, data: bytes, arrival: float) -> None:
         self.remote_received += 1
         try:
             sample = decode_checked(data)
         except MalformedMessageError:
             self.controller.link.reject(Rejection.LAYOUT)
             return
-        now = self._now()
-        if self.controller.on_slave_state(sample, now):
-            self.timing.remote(now, sample.stamp)
+        if self.controller.on_slave_state(sample, arrival):
+            self.timing.remote(arrival, sample.stamp)
+
+    def destroy_node(self) -> None:
+        """Destroy the node and its polled inputs."""
+        destroy_inputs(self)
+        super().destroy_node()
 
     def _on_environment(self, data: bytes) -> None:
         self.environment_received += 1

@@ -125,6 +125,10 @@ class Session:
         if wake is not None:
             self._wakes.append(wake)
 
+    def add_wake(self, wake: Wake) -> None:
+        """Run `wake` with the nodes' paced work, after theirs (a recorder's writes)."""
+        self._wakes.append(wake)
+
     def ok(self) -> bool:
         """True until the stop flag is set or the context shuts down."""
         return self.context.ok() and not self.stop.is_set()

@@ -31,6 +31,7 @@ from teleop_core.wire import MalformedMessageError, encode_joint_state
 from teleop_core.wire.checked import decode_checked
 from teleop_runtime.contract import CONTROL_QOS, ros_clock
 from teleop_runtime.diagnostics import Diagnostics, TransitionLog
+from teleop_runtime.inputs import PolledInput, destroy_inputs
 from teleop_runtime.outlet import EvaluationOutlet, Outlet
 from teleop_runtime.parameters import Parameters
 from teleop_runtime.session import Component, Session, run
@@ -64,8 +65,8 @@ class SlaveNode(Node):
         self._device_sub: Subscription | None = self.create_subscription(
             JointState, topics.SLAVE_DEVICE_STATE, self._on_device, CONTROL_QOS, raw=True)
         self._state_listeners: list[Callable[[JointSample], None]] = []
-        self.create_subscription(
-            JointState, topics.REMOTE_SLAVE_COMMAND, self._on_command, CONTROL_QOS, raw=True)
+        self._command_input = PolledInput(self, JointState, topics.REMOTE_SLAVE_COMMAND,
+                                          CONTROL_QOS, self._now)
         self.diagnostics = Diagnostics(self, self.get_fully_qualified_name(), self.counters)
         self.safe_log = TransitionLog(self, "slave", self.diagnostics.publish)
         self.output_guard = OutputGuard("slave", self.get_logger().error)
@@ -122,6 +123,8 @@ class SlaveNode(Node):
     def control(self, sample: JointSample) -> float | None:
         """One control period on a device sample; publishes the device command and
         /slave/state, returns the force command (N), None when the sample was dropped."""
+        for data, arrival in self._command_input.take():
+            self._on_command(data, arrival)
         now = self._now()
         out = self.controller.step(sample, now)
         if out is None:  # dropped by the device guard (counted there)
@@ -145,16 +148,20 @@ class SlaveNode(Node):
             self.safe_log.update(out.safe, "command link stale: holding position")
         return u
 
-    def _on_command(self, data: bytes) -> None:
+    def _on_command(self, data: bytes, arrival: float) -> None:
         self.remote_received += 1
         try:
             sample = decode_checked(data)
         except MalformedMessageError:
             self.controller.link.reject(Rejection.LAYOUT)
             return
-        now = self._now()
-        if self.controller.on_command(sample, now):
-            self.timing.remote(now, sample.stamp)
+        if self.controller.on_command(sample, arrival):
+            self.timing.remote(arrival, sample.stamp)
+
+    def destroy_node(self) -> None:
+        """Destroy the node and its polled inputs."""
+        destroy_inputs(self)
+        super().destroy_node()
 
 
 def component(

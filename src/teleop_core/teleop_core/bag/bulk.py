@@ -14,6 +14,7 @@ checks this for the pinned rosbags); any other storage or compression falls back
 
 from __future__ import annotations
 
+import struct
 from collections import defaultdict
 from collections.abc import Sequence
 from io import BytesIO
@@ -47,6 +48,8 @@ _LENGTH_AFTER_FIELD = _HEAD - 9
 _CHUNK_LIMIT = 2**20
 """McapWriter closes its chunk after the message that takes it past this size."""
 _CHUNK_OPCODE, _MESSAGE_INDEX_OPCODE = 0x06, 0x07
+_PACK_HEAD = struct.Struct("<BQHIQQ").pack
+"""`_RECORD_HEAD` of one message, packed by `struct` (cheaper than numpy for a few hundred)."""
 
 
 def append_rows(
@@ -73,6 +76,42 @@ def append_rows(
         storage.channel_stats[conn.id] += n
         writer.counts[conn.id] += n
     first, last = int(log_time_ns.min()), int(log_time_ns.max())
+    storage.message_start_time = min(first, storage.message_start_time)
+    storage.message_end_time = max(last, storage.message_end_time)
+    writer.min_timestamp = min(first, writer.min_timestamp)
+    writer.max_timestamp = max(last, writer.max_timestamp)
+
+
+def append_messages(
+    writer: Writer, messages: Sequence[tuple[Connection, int, bytes]]
+) -> None:
+    """Write (connection, log time ns, CDR bytes) messages in order, as that many
+    `Writer.write` calls would: the same records, chunks and index, at a few µs a message
+    (the composed recorder's path, `teleop_runtime.recording`)."""
+    if not messages:
+        return
+    storage = writer.storage
+    if not isinstance(storage, McapWriter) or writer.compression_mode != CompressionMode.NONE:
+        for conn, t, data in messages:
+            writer.write(conn, t, data)
+        return
+    parts: list[bytes] = []
+    sizes: list[int] = []
+    for conn, t, data in messages:
+        parts.append(_PACK_HEAD(_MESSAGE_OPCODE, len(data) + _LENGTH_AFTER_FIELD, conn.id, 0,
+                                t, t))
+        parts.append(data)
+        sizes.append(len(data) + _HEAD)
+    buffer = np.frombuffer(b"".join(parts), dtype=np.uint8)
+    ends = np.cumsum(np.asarray(sizes, dtype=np.int64))
+    starts = ends - np.asarray(sizes, dtype=np.int64)
+    times = np.fromiter((t for _, t, _ in messages), dtype=np.int64, count=len(messages))
+    channels = np.fromiter((c.id for c, _, _ in messages), dtype=np.int64, count=len(messages))
+    _into_chunks(storage, buffer, starts, ends, times, channels)
+    for conn, _, _ in messages:
+        storage.channel_stats[conn.id] += 1
+        writer.counts[conn.id] += 1
+    first, last = int(times.min()), int(times.max())
     storage.message_start_time = min(first, storage.message_start_time)
     storage.message_end_time = max(last, storage.message_end_time)
     writer.min_timestamp = min(first, writer.min_timestamp)

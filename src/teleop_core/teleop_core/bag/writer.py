@@ -31,7 +31,7 @@ from rosbags.interfaces import (
 from rosbags.rosbag2 import StoragePlugin, Writer, WriterError
 from rosbags.typesys import Stores, get_typestore
 
-from teleop_core.bag.bulk import append_rows, flush
+from teleop_core.bag.bulk import append_messages, append_rows, flush
 from teleop_core.errors import BagError, ConfigError
 from teleop_core.samples import EnvironmentEstimate, JointSample
 from teleop_core.wire import (
@@ -200,6 +200,23 @@ class BagWriter:
             raise BagError(f"log time {timestamp_ns} ns of topic {topic!r} is negative")
         try:
             writer.write(entry[0], timestamp_ns, data)
+        except OSError as exc:
+            raise BagError(f"cannot write to bag {self.path}: {exc}") from None
+
+    def write_many(self, messages: Sequence[tuple[str, int, bytes]]) -> None:
+        """Write (added topic, log time ns, CDR bytes) messages in order: the bag `write_raw`
+        calls in that order would write, at a fraction of their cost (a recorder's batch)."""
+        writer = self._open_writer()
+        records = []
+        for topic, timestamp_ns, data in messages:
+            entry = self._topics.get(topic)
+            if entry is None:
+                raise BagError(f"topic {topic!r} was not added to bag {self.path}; call add_topic")
+            if timestamp_ns < 0:
+                raise BagError(f"log time {timestamp_ns} ns of topic {topic!r} is negative")
+            records.append((entry[0], timestamp_ns, data))
+        try:
+            append_messages(writer, records)
         except OSError as exc:
             raise BagError(f"cannot write to bag {self.path}: {exc}") from None
 
