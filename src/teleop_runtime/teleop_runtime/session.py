@@ -152,9 +152,17 @@ class Session:
                 raise StopRequested(f"{self.program}: stopped")
 
     def spin(self) -> None:
-        """Spin until the stop flag is set or the context shuts down."""
+        """Spin until the stop flag is set or the context shuts down (looked at every
+        `IDLE_TIMEOUT_S`: `Context.ok` takes a lock, too dear for every period)."""
+        stop, context = self.stop, self.context
+        next_check = 0.0
         try:
-            while self.ok():
+            while not stop.is_set():
+                now = time.monotonic()
+                if now >= next_check:
+                    if not context.ok():
+                        return
+                    next_check = now + IDLE_TIMEOUT_S
                 self.spin_once()
         except ExternalShutdownException:
             pass

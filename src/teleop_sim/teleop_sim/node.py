@@ -96,6 +96,9 @@ class SimNode(Node):
             future_tolerance_s=DEFAULT_FUTURE_TOLERANCE_S)
         """Command checks, hold, timeout and setpoint latency, on device time (the stamps)."""
         self.overruns = 0
+        self.caught_up = 0
+        """Periods run late, one by one, by a tick that woke up late (`catch_up`)."""
+        self._catch_up = p.get_int("catch_up")
         self.samples = 0
         self._epoch = p.get_float("epoch")
         self._wall_period = self.dt / p.get_float("time_scale")
@@ -107,6 +110,8 @@ class SimNode(Node):
     def _apply(self, changed: Mapping[str, Value]) -> None:
         if "command_timeout" in changed:
             self.behaviour.command_timeout_s = self.params.get_float("command_timeout")
+        if "catch_up" in changed:
+            self._catch_up = self.params.get_int("catch_up")
         if "time_scale" in changed:
             self._wall_period = self.dt / self.params.get_float("time_scale")
         if "epoch" in changed:
@@ -121,7 +126,8 @@ class SimNode(Node):
         """What /diagnostics reports."""
         b = self.behaviour
         return {
-            "samples": self.samples, "overruns": self.overruns, "commands": b.commands,
+            "samples": self.samples, "overruns": self.overruns, "caught_up": self.caught_up,
+            "commands": b.commands,
             **b.guard.counters(),
             "zero_force": bool(self._safe_log.safe), "stamp": self.stamp,
         }
@@ -207,7 +213,12 @@ class SimNode(Node):
             return self._wall_period
         if wall >= self._next_wall:
             periods = 1 + int((wall - self._next_wall) / self._wall_period)
-            self._tick(periods)
+            if periods <= self._catch_up:
+                for _ in range(periods):
+                    self._tick(1)
+                self.caught_up += periods - 1
+            else:
+                self._tick(periods)
             self._next_wall += periods * self._wall_period
         return self._next_wall - pace()
 

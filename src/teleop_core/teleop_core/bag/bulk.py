@@ -14,7 +14,6 @@ checks this for the pinned rosbags); any other storage or compression falls back
 
 from __future__ import annotations
 
-import struct
 from collections import defaultdict
 from collections.abc import Sequence
 from io import BytesIO
@@ -48,8 +47,6 @@ _LENGTH_AFTER_FIELD = _HEAD - 9
 _CHUNK_LIMIT = 2**20
 """McapWriter closes its chunk after the message that takes it past this size."""
 _CHUNK_OPCODE, _MESSAGE_INDEX_OPCODE = 0x06, 0x07
-_PACK_HEAD = struct.Struct("<BQHIQQ").pack
-"""`_RECORD_HEAD` of one message, packed by `struct` (cheaper than numpy for a few hundred)."""
 
 
 def append_rows(
@@ -83,35 +80,43 @@ def append_rows(
 
 
 def append_messages(
-    writer: Writer, messages: Sequence[tuple[Connection, int, bytes]]
+    writer: Writer,
+    conns: Sequence[Connection],
+    log_time_ns: npt.NDArray[np.int64],
+    payloads: Sequence[bytes],
 ) -> None:
-    """Write (connection, log time ns, CDR bytes) messages in order, as that many
-    `Writer.write` calls would: the same records, chunks and index, at a few µs a message
-    (the composed recorder's path, `teleop_runtime.recording`)."""
-    if not messages:
+    """Write message k (`payloads[k]` on `conns[k]` at `log_time_ns[k]`) in order, as that
+    many `Writer.write` calls would: the same records, chunks and index, built with a few
+    array operations per batch (the composed recorder's path, `teleop_runtime.recording`)."""
+    n = len(payloads)
+    if n == 0:
         return
     storage = writer.storage
     if not isinstance(storage, McapWriter) or writer.compression_mode != CompressionMode.NONE:
-        for conn, t, data in messages:
+        for conn, t, data in zip(conns, log_time_ns.tolist(), payloads, strict=True):
             writer.write(conn, t, data)
         return
-    parts: list[bytes] = []
-    sizes: list[int] = []
-    for conn, t, data in messages:
-        parts.append(_PACK_HEAD(_MESSAGE_OPCODE, len(data) + _LENGTH_AFTER_FIELD, conn.id, 0,
-                                t, t))
-        parts.append(data)
-        sizes.append(len(data) + _HEAD)
-    buffer = np.frombuffer(b"".join(parts), dtype=np.uint8)
-    ends = np.cumsum(np.asarray(sizes, dtype=np.int64))
-    starts = ends - np.asarray(sizes, dtype=np.int64)
-    times = np.fromiter((t for _, t, _ in messages), dtype=np.int64, count=len(messages))
-    channels = np.fromiter((c.id for c, _, _ in messages), dtype=np.int64, count=len(messages))
-    _into_chunks(storage, buffer, starts, ends, times, channels)
-    for conn, _, _ in messages:
-        storage.channel_stats[conn.id] += 1
-        writer.counts[conn.id] += 1
-    first, last = int(times.min()), int(times.max())
+    lengths = np.fromiter(map(len, payloads), dtype=np.int64, count=n)
+    channels = np.fromiter((conn.id for conn in conns), dtype=np.int64, count=n)
+    head = np.zeros(n, dtype=_RECORD_HEAD)
+    head["opcode"] = _MESSAGE_OPCODE
+    head["length"] = lengths + _LENGTH_AFTER_FIELD
+    head["channel"] = channels
+    head["log_time"] = head["publish_time"] = log_time_ns
+    sizes = lengths + _HEAD
+    ends = np.cumsum(sizes)
+    starts = ends - sizes
+    is_head = np.zeros(int(ends[-1]), dtype=bool)
+    is_head[(starts[:, None] + np.arange(_HEAD)).reshape(-1)] = True
+    buffer = np.empty(int(ends[-1]), dtype=np.uint8)
+    buffer[is_head] = head.view(np.uint8)
+    buffer[~is_head] = np.frombuffer(b"".join(payloads), dtype=np.uint8)
+    _into_chunks(storage, buffer, starts, ends, log_time_ns, channels)
+    ids, counts = np.unique(channels, return_counts=True)
+    for cid, count in zip(ids.tolist(), counts.tolist(), strict=True):
+        storage.channel_stats[cid] += count
+        writer.counts[cid] += count
+    first, last = int(log_time_ns.min()), int(log_time_ns.max())
     storage.message_start_time = min(first, storage.message_start_time)
     storage.message_end_time = max(last, storage.message_end_time)
     writer.min_timestamp = min(first, writer.min_timestamp)

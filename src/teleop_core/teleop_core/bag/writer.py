@@ -207,16 +207,19 @@ class BagWriter:
         """Write (added topic, log time ns, CDR bytes) messages in order: the bag `write_raw`
         calls in that order would write, at a fraction of their cost (a recorder's batch)."""
         writer = self._open_writer()
-        records = []
-        for topic, timestamp_ns, data in messages:
-            entry = self._topics.get(topic)
-            if entry is None:
-                raise BagError(f"topic {topic!r} was not added to bag {self.path}; call add_topic")
-            if timestamp_ns < 0:
-                raise BagError(f"log time {timestamp_ns} ns of topic {topic!r} is negative")
-            records.append((entry[0], timestamp_ns, data))
+        if not messages:
+            return
+        topics, times, payloads = zip(*messages, strict=True)
+        unknown = set(topics) - self._topics.keys()
+        if unknown:
+            raise BagError(f"topic {sorted(unknown)[0]!r} was not added to bag {self.path}; "
+                           "call add_topic")
+        log_time_ns = np.fromiter(times, dtype=np.int64, count=len(times))
+        if log_time_ns.min() < 0:
+            raise BagError(f"a log time of bag {self.path} is negative ({log_time_ns.min()} ns)")
+        conns = [self._topics[topic][0] for topic in topics]
         try:
-            append_messages(writer, records)
+            append_messages(writer, conns, log_time_ns, payloads)
         except OSError as exc:
             raise BagError(f"cannot write to bag {self.path}: {exc}") from None
 
