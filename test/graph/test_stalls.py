@@ -25,12 +25,16 @@ SHORT_S = 0.02
 LONG_S = 0.3
 
 
-def _freeze(g: Graph, name: str, seconds: float) -> None:
+def _freeze(g: Graph, name: str, seconds: float) -> float:
+    """Stop process `name` for `seconds`; returns how long it really was stopped (s): the
+    test process itself can be late to send SIGCONT on two loaded cores."""
     pid = g.processes[name].pid
     assert pid is not None
+    start = time.monotonic()
     os.kill(pid, signal.SIGSTOP)
     time.sleep(seconds)
     os.kill(pid, signal.SIGCONT)
+    return time.monotonic() - start
 
 
 def _counters(status: dict[str, dict[str, str]]) -> tuple[int, int, int]:
@@ -53,15 +57,16 @@ def test_short_stalls_leave_the_predictor_alone_long_ones_are_safe(
                      "the teleoperation to run")
         g.run(1.2)
         before = _counters(status)
+        frozen = []
         for name in ("master", "slave", "channel") * 3:
-            _freeze(g, name, SHORT_S)
+            frozen.append((name, round(1e3 * _freeze(g, name, SHORT_S), 1)))
             g.run(0.3)
         g.run(1.2)
         after_short = _counters(status)
         # The predictor never restarted, the master never left its law. (The slave may hold
         # for a moment when a freeze plus the catching-up afterwards outlasts its watchdog on
         # a busy machine: reported, not asserted.)
-        assert after_short[:2] == before[:2], (before, after_short)
+        assert after_short[:2] == before[:2], (before, after_short, "frozen (ms)", frozen)
         print(f"slave safe transitions during the short stalls: {after_short[2] - before[2]}")
 
         _freeze(g, "channel", LONG_S)

@@ -160,6 +160,9 @@ def test_slave_holds_without_commands_and_echoes_when_commanded(rig: Rig) -> Non
 
     rig.send(device, JointSample(stamp + DT, math.nan, 0.0, 0.0))
     rig.send(remote, JointSample(stamp - 2.0, 0.0, 0.0, 0.0))
+    # The remote stream is taken at the next control period (teleop_runtime.inputs).
+    rig.send(device, JointSample(stamp + 2 * DT, 0.0025, 0.0, 0.0))
+    rig.answered(topics.SLAVE_STATE, stamp + 2 * DT)
     c = rig.counters("/slave/controller")
     assert c["device_dropped_nonfinite"] == "1"
     assert c["remote_dropped_out_of_order"] == "1"

@@ -9,6 +9,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import numpy.ma  # at start-up: np.percentile's first call imports it, a 30 ms pause
 import numpy.typing as npt
 from teleop_core.errors import ConfigError
 

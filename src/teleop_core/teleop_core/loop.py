@@ -10,6 +10,7 @@ from array import array
 from collections.abc import Callable
 
 import numpy as np
+import numpy.ma  # at start-up: np.percentile's first call imports it, a 30 ms pause
 
 
 class OutputGuard:

@@ -213,7 +213,9 @@ class SimNode(Node):
             return self._wall_period
         if wall >= self._next_wall:
             periods = 1 + int((wall - self._next_wall) / self._wall_period)
-            if periods <= self._catch_up:
+            # Catching up needs the controller in this thread: a standalone device, like a
+            # drive on its bus, runs on and its controller takes what it gets.
+            if periods <= (self._catch_up if self._controller is not None else 1):
                 for _ in range(periods):
                     self._tick(1)
                 self.caught_up += periods - 1
