@@ -53,9 +53,8 @@ def test_relays_bytes_late_never_early_and_applies_new_models(
         status = watch(g)
         g.spin_until(lambda: "channel/forward" in status
                      and status["channel/forward"]["unresolved_routes"] == "0"
-                     and status["channel/backward"]["unresolved_routes"] == "0", 20.0,
-                     "the channel to resolve its routes (the forward ones, untyped, once their "
-                     "sources publish; the default backward ones are typed)")
+                     and status["channel/backward"]["unresolved_routes"] == "1", 20.0,
+                     "the channel to resolve its routes (not /slave/state: no publisher)")
         g.spin_until(lambda: command_pub.get_subscription_count() == 1
                      and text_pub.get_subscription_count() == 1
                      and all(s.get_publisher_count() == 1 for s in subs), 10.0,

@@ -11,18 +11,13 @@ from teleop_core import topics
 DIRECTIONS = ("forward", "backward")
 QOS_NAMES = ("control", "environment", "event")
 """Route QoS by name (`teleop_runtime.contract` profiles)."""
-_JOINT_STATE = "sensor_msgs/msg/JointState"
 DEFAULT_ROUTES = {
-    "forward": [f"{topics.SLAVE_COMMAND} {topics.REMOTE_SLAVE_COMMAND} {_JOINT_STATE} control"],
+    "forward": [f"{topics.SLAVE_COMMAND} {topics.REMOTE_SLAVE_COMMAND}"],
     "backward": [
-        f"{topics.SLAVE_STATE} {topics.REMOTE_SLAVE_STATE} {_JOINT_STATE} control",
-        f"{topics.SLAVE_ENVIRONMENT} {topics.REMOTE_ENVIRONMENT} {_JOINT_STATE} environment",
+        f"{topics.SLAVE_STATE} {topics.REMOTE_SLAVE_STATE}",
+        f"{topics.SLAVE_ENVIRONMENT} {topics.REMOTE_ENVIRONMENT}",
     ],
 }
-"""The graph's own streams, typed: their subscriptions and publishers exist from start-up.
-(A route without TYPE is connected when its source appears; creating those DDS entities
-pauses the relay for tens of ms on a loaded machine — measured: the default graph's
-environment route, connected while the 1 kHz streams flowed, made both sites stale.)"""
 
 @dataclass(frozen=True)
 class RouteSpec:
