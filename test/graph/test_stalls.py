@@ -26,15 +26,26 @@ LONG_S = 0.3
 
 
 def _freeze(g: Graph, name: str, seconds: float) -> float:
-    """Stop process `name` for `seconds`; returns how long it really was stopped (s): the
-    test process itself can be late to send SIGCONT on two loaded cores."""
+    """Stop process `name` for `seconds`; returns how long it really was stopped (s). The
+    test process itself would be late to send SIGCONT on two loaded cores (seen: 34 ms for
+    20): it holds SCHED_FIFO for the freeze where it may (root here), so the stall is the
+    one the test means."""
     pid = g.processes[name].pid
     assert pid is not None
-    start = time.monotonic()
-    os.kill(pid, signal.SIGSTOP)
-    time.sleep(seconds)
-    os.kill(pid, signal.SIGCONT)
-    return time.monotonic() - start
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(50))
+        realtime = True
+    except PermissionError:
+        realtime = False
+    try:
+        start = time.monotonic()
+        os.kill(pid, signal.SIGSTOP)
+        time.sleep(seconds)
+        os.kill(pid, signal.SIGCONT)
+        return time.monotonic() - start
+    finally:
+        if realtime:
+            os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
 
 
 def _counters(status: dict[str, dict[str, str]]) -> tuple[int, int, int]:
