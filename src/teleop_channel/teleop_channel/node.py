@@ -26,6 +26,7 @@ import importlib
 import sys
 import time
 from collections.abc import Mapping, Sequence
+from operator import itemgetter
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
@@ -152,13 +153,12 @@ class ChannelNode(Node):
         """Schedule what the routes received since the last wake, per direction in order of
         reception (so a constant-delay line stays a FIFO)."""
         for direction, line in self.lines.items():
-            arrived = [(arrival, i, route, data)
+            arrived = [(arrival, route, data)
                        for route in self.routes
                        if route.direction == direction and route.input is not None
-                       for i, (data, arrival) in enumerate(route.input.take())]
-            if len(arrived) > 1:
-                arrived.sort(key=_arrival_order)
-            for arrival, _, route, data in arrived:
+                       for data, arrival in route.input.take()]
+            arrived.sort(key=itemgetter(0))  # stable: a route's own order is kept on ties
+            for arrival, route, data in arrived:
                 line.push((route, data), arrival)
 
     def destroy_node(self) -> None:
@@ -215,10 +215,6 @@ class ChannelNode(Node):
                 self._resolve()
             timeout = min(timeout, DISCOVERY_PERIOD_S)
         return timeout
-
-
-def _arrival_order(entry: tuple[float, int, Route, bytes]) -> tuple[float, int]:
-    return entry[0], entry[1]
 
 
 def _matching_qos(offered: QoSProfile) -> QoSProfile:

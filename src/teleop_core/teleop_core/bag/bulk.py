@@ -69,14 +69,7 @@ def append_rows(
     times = np.repeat(log_time_ns, c)
     channels = np.tile(np.array([conn.id for conn in conns], dtype=np.int64), n)
     _into_chunks(storage, buffer, starts, ends, times, channels)
-    for conn in conns:
-        storage.channel_stats[conn.id] += n
-        writer.counts[conn.id] += n
-    first, last = int(log_time_ns.min()), int(log_time_ns.max())
-    storage.message_start_time = min(first, storage.message_start_time)
-    storage.message_end_time = max(last, storage.message_end_time)
-    writer.min_timestamp = min(first, writer.min_timestamp)
-    writer.max_timestamp = max(last, writer.max_timestamp)
+    _count(writer, storage, {conn.id: n for conn in conns}, log_time_ns)
 
 
 def append_messages(
@@ -113,7 +106,14 @@ def append_messages(
     buffer[~is_head] = np.frombuffer(b"".join(payloads), dtype=np.uint8)
     _into_chunks(storage, buffer, starts, ends, log_time_ns, channels)
     ids, counts = np.unique(channels, return_counts=True)
-    for cid, count in zip(ids.tolist(), counts.tolist(), strict=True):
+    _count(writer, storage, dict(zip(ids.tolist(), counts.tolist(), strict=True)), log_time_ns)
+
+
+def _count(writer: Writer, storage: McapWriter, per_channel: dict[int, int],
+           log_time_ns: npt.NDArray[np.int64]) -> None:
+    """The counts and time spans `Writer.write` and `McapWriter.write` keep, for messages
+    appended to the chunks directly (`per_channel`: messages per channel id)."""
+    for cid, count in per_channel.items():
         storage.channel_stats[cid] += count
         writer.counts[cid] += count
     first, last = int(log_time_ns.min()), int(log_time_ns.max())
