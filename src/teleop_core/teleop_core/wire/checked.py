@@ -6,6 +6,10 @@ What a node takes from the network must have exactly the layout the project writ
 one second. Anything else (1000-element arrays, empty arrays, foreign joint names, a stamp
 field that does not denote a time) is a `MalformedMessageError` naming the reason; the node
 counts it as a `layout` drop and never reads a value out of it.
+
+A message byte for byte in the layout of the last one accepted at its length (the same
+names, counts and zero padding: `Template.match`) is read without parsing it again: one
+struct unpack instead of ~30 Python operations, for every 1 kHz input of the controllers.
 """
 
 from __future__ import annotations
@@ -14,16 +18,35 @@ import math
 import struct
 
 from teleop_core.samples import ECHO_NAME, JointSample
-from teleop_core.wire.layouts import MalformedMessageError, parse_joint_state
+from teleop_core.wire.layouts import (
+    MalformedMessageError,
+    Template,
+    joint_template,
+    parse_joint_state,
+)
 from teleop_core.wire.stamps import fields_to_stamp
 
 _F64 = {"<": struct.Struct("<d"), ">": struct.Struct(">d")}
 _NS_PER_S = 1_000_000_000
+_NAN = math.nan
+_ACCEPTED: dict[int, tuple[Template, str, bool]] = {}
+"""Message length → (template, joint, echo) of the last message of our layout accepted with
+that length (one entry per length: bounded by the few layouts a process sees)."""
 
 
 def decode_checked(data: bytes, joint: str | None = None) -> JointSample:
     """The JointSample of one message of our layout; `joint`: the name it must carry (None:
     any one non-empty name). MalformedMessageError when the layout differs."""
+    accepted = _ACCEPTED.get(len(data))
+    if accepted is not None and (joint is None or accepted[1] == joint):
+        values = accepted[0].match(data)
+        if values is not None and values[1] < _NS_PER_S:
+            if accepted[2]:
+                sec, nanosec, position, echo, velocity, effort = values
+            else:
+                (sec, nanosec, position, velocity, effort), echo = values, _NAN
+            return JointSample(fields_to_stamp(int(sec), int(nanosec)), position, velocity,
+                               effort, echo)
     view = parse_joint_state(data)
     names = view.names
     n = len(names)
@@ -39,6 +62,8 @@ def decode_checked(data: bytes, joint: str | None = None) -> JointSample:
     if view.nanosec >= _NS_PER_S:
         raise MalformedMessageError(f"stamp nanosec {view.nanosec} is not below one second")
     f64 = _F64[view.order]
+    if view.order == "<":
+        _ACCEPTED[len(data)] = (joint_template(names[0], n == 2), names[0], n == 2)
     return JointSample(
         fields_to_stamp(view.sec, view.nanosec),
         f64.unpack_from(data, p)[0],

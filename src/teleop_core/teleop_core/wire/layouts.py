@@ -65,6 +65,7 @@ class Template:
     fields: tuple[tuple[str, str, int], ...]
     _struct: struct.Struct = field(init=False, repr=False, compare=False)
     _args: list[bytes | float | None] = field(init=False, repr=False, compare=False)
+    _constants: tuple[bytes, ...] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         fmt = ["<"]
@@ -78,6 +79,7 @@ class Template:
         args.append(self.data[pos:])
         object.__setattr__(self, "_struct", struct.Struct("".join(fmt)))
         object.__setattr__(self, "_args", args)
+        object.__setattr__(self, "_constants", tuple(args[0::2]))
 
     @property
     def length(self) -> int:
@@ -89,6 +91,15 @@ class Template:
         args = self._args.copy()
         args[1::2] = values
         return self._struct.pack(*args)
+
+    def match(self, data: bytes) -> tuple[float, ...] | None:
+        """The values (sec, nanosec, then floats) of `data` if it is this template's message
+        byte for byte outside its variable fields (padding included), else None: a match
+        has exactly this layout, so nothing else needs checking."""
+        if len(data) != len(self.data):
+            return None
+        parts = self._struct.unpack(data)
+        return parts[1::2] if parts[0::2] == self._constants else None
 
 
 class _Builder:
