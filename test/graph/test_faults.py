@@ -70,19 +70,15 @@ def _wait_past(g: Graph, streams: list[list[JointSample]], t: float) -> None:
                  "the streams to continue after the kill")
 
 
-@pytest.mark.xfail(strict=False, reason=(
-    "open (issue #11): one process per node takes the whole machine (190-197 % CPU); after the "
-    "slave controller's restart the controllers' logs show both sites out of the safe state "
-    "within 3 s, but the test's probe did not see a finite echo within 30 s in 2 of 3 "
-    "fresh-clone suites of this code (passes on its own) - not yet explained"))
 def test_kill_and_restart(tmp_path: Path, ros_domain: int) -> None:
     overrides = {
         "/channel": {"forward.delay": DELAY_S, "backward.delay": DELAY_S},
         "/master/sim": {"motion_start": 0.2},
     }
-    # One process per node: the slave controller dies while its device lives on.
-    graph = Graph(load_config("default"), domain_id=ros_domain, overrides=overrides,
-                  run_dir=tmp_path / "logs", layout="per-node")
+    # The slave controller in a process of its own: it dies while its device lives on (the
+    # other nodes stay composed: one process per node does not fit two cores, docs/nodes.md).
+    graph = Graph(load_config("default").with_apart("/slave/controller"), domain_id=ros_domain,
+                  overrides=overrides, run_dir=tmp_path / "logs")
     with graph as g:
         g.wait_connected(30.0)
         obs = observe(g, [topics.MASTER_DEVICE_COMMAND, topics.SLAVE_STATE,
@@ -127,4 +123,4 @@ def test_kill_and_restart(tmp_path: Path, ros_domain: int) -> None:
         g.spin_until(lambda: math.isfinite(slave_state[-1].echo_stamp)
                      and any(s.effort != 0.0 for s in master_cmd[-20:]), RESUME_S,
                      "the slave to resume")
-    assert graph.result.status == dict.fromkeys(graph.processes, 0)
+    assert graph.result.status == dict.fromkeys(graph.processes, 0), graph.result.status

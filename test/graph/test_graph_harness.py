@@ -52,6 +52,15 @@ def test_configs_parse_and_bad_configs_are_reported(tmp_path: Path, ros_domain: 
     assert [p.nodes for p in split.processes] == [(n,) for n in default.nodes]
     assert split.expect["/slave/state"] == (1, 2)  # the estimator's subscription too
     assert split.process("slave_estimator").nice == 5
+    apart = default.with_apart("/slave/controller")
+    assert [[n.node for n in p.nodes] for p in apart.processes] == [
+        ["/master/sim", "/master/controller"], ["/slave/sim", "/slave/estimator"],
+        ["/slave/controller"], ["/channel"]]
+    assert apart.process("slave_controller").priority == 25
+    assert apart.expect["/slave/device/command"] == (1, 1)  # its site's links, over DDS
+    assert "/master/device/command" not in apart.expect  # still in-process
+    with pytest.raises(ConfigError, match="no composed process has the node '/channel'"):
+        default.with_apart("/channel")
     assert default.start == ("/master/sim", "/slave/sim")
     assert default.time == "real"
     sim = load_config("sim-time")

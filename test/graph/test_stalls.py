@@ -54,11 +54,6 @@ def _counters(status: dict[str, dict[str, str]]) -> tuple[int, int, int]:
             int(slave["safe_transitions"]))
 
 
-@pytest.mark.xfail(strict=False, reason=(
-    "open (issue #11): failed in 3 of 3 fresh-clone suites (two with the test late to SIGCONT, "
-    "31-34 ms freezes, now held under SCHED_FIFO; one with 6 master transitions after the "
-    "300 ms freeze) and in 1 of 2 runs alone with 20.1 ms freezes: a 20 ms freeze leaves too "
-    "little of the 35 ms watchdog for the resumed process on two loaded cores"))
 def test_short_stalls_leave_the_predictor_alone_long_ones_are_safe(
         tmp_path: Path, ros_domain: int) -> None:
     graph = Graph(load_config("default"), domain_id=ros_domain, run_dir=tmp_path / "logs",

@@ -24,7 +24,9 @@ A *graph config* (``config/<name>.yaml``)::
     record: [/master/device/state]           # what --record records (default: everything)
 
 `GraphConfig.with_layout("per-node")` runs the same nodes one process each (a device on its
-own host, the layout the benchmark compares against).
+own host, the layout the benchmark compares against); `GraphConfig.with_apart(node)` moves
+one node out into a process of its own and keeps the rest composed (a controller that can
+die while its device lives on: `test/graph/test_faults.py`).
 """
 
 from __future__ import annotations
@@ -158,6 +160,28 @@ class GraphConfig:
         processes = tuple(s for p in self.processes for s in p.split())
         return replace(self, processes=processes,
                        expect={**self.expect, **self.expect_split}, expect_split={})
+
+    def with_apart(self, node: str) -> GraphConfig:
+        """This config with `node` in a process of its own (named as in the per-node
+        layout) and the other nodes of its process still composed; the topology expected
+        grows by the links of that node's site (`expect_split` in its namespace)."""
+        processes: list[ProcessSpec] = []
+        moved: NodeSpec | None = None
+        for p in self.processes:
+            apart = [n for n in p.nodes if n.node == node]
+            if not apart or not p.composed:
+                processes.append(p)
+                continue
+            moved = apart[0]
+            rest = tuple(n for n in p.nodes if n.node != node)
+            processes.append(replace(p, nodes=rest))
+            processes.extend(s for s in p.split() if s.nodes == (moved,))
+        if moved is None:
+            raise ConfigError(f"config {self.name}: no composed process has the node {node!r}; "
+                              f"nodes: {', '.join(n.node for n in self.nodes)}")
+        site = f"{moved.namespace.rstrip('/')}/"
+        links = {t: c for t, c in self.expect_split.items() if t.startswith(site)}
+        return replace(self, processes=tuple(processes), expect={**self.expect, **links})
 
     def process(self, name: str) -> ProcessSpec:
         """The process called `name` (ConfigError listing the names)."""

@@ -37,6 +37,7 @@ from sensor_msgs.msg import JointState
 from teleop_core.device import LM2070
 from teleop_core.guards import DEFAULT_FUTURE_TOLERANCE_S, Plausibility
 from teleop_core.parameters import Value
+from teleop_core.samples import JointSample
 from teleop_core.wire import decode_or_nan, encode_joint_state, encode_wrench
 from teleop_runtime.composition import DeviceController
 from teleop_runtime.contract import CLOCK_QOS, CONTROL_QOS, EVENT_QOS, from_time, now_s, to_time
@@ -164,9 +165,10 @@ class SimNode(Node):
         assert self.base is not None
         behaviour = self.behaviour
         force = behaviour.period(self.stamp)
-        self._safe_log.update(
-            behaviour.zero_force,
-            f"no command for {behaviour.command_timeout_s:g} s: zero force")
+        if behaviour.zero_force != self._safe_log.safe:
+            self._safe_log.update(
+                behaviour.zero_force,
+                f"no command for {behaviour.command_timeout_s:g} s: zero force")
         reading = self.device.advance(force, periods * self.dt)
         self.k += periods
         self.overruns += periods - 1
@@ -176,7 +178,8 @@ class SimNode(Node):
             clock = Clock()
             clock.clock = to_time(stamp)
             self._clock_pub.publish_message(clock)
-        sample = reading.sample._replace(stamp=stamp)
+        _, position, velocity, effort, echo = reading.sample
+        sample = JointSample(stamp, position, velocity, effort, echo)
         if self._controller is None or self._state_pub.wanted:
             # In-process the controller gets the sample directly: published for observers.
             self._state_pub.publish(encode_joint_state(sample, self.joint))
