@@ -9,6 +9,8 @@ nodes' own /diagnostics (counters as differences over the measured window, timin
 percentiles over each node's last 4096 samples) and from the bag:
 
 - CPU of every process (% of one core, /proc), the harness itself included;
+- the host's steal time over the same window (/proc/stat): on a shared virtual machine the
+  host takes CPU from it when oversubscribed, and every figure of that run suffers;
 - per node, the fraction of its input samples it consumed: controllers (device samples
   published → control periods run), estimator (slave states → samples estimated), channel
   (messages published into it → taken), the controllers' remote inputs (delivered by the
@@ -34,7 +36,8 @@ import time
 from pathlib import Path
 from typing import Any
 
-from teleop_bringup.graph import Graph, load_config, realtime_permitted, watch
+from teleop_bringup.graph import Graph, load_config, watch
+from teleop_bringup.processes import realtime_permitted
 from teleop_core.bag import iter_raw
 from teleop_core.wire import decode_joint_state
 
@@ -60,6 +63,13 @@ STREAMS = {
 def _cpu_seconds(pid: int) -> float:
     fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def _machine_ticks() -> tuple[int, int]:
+    """(all, steal) CPU ticks of the machine so far (/proc/stat): a virtual machine's host
+    takes "steal" time from it when its own CPUs are oversubscribed."""
+    fields = [int(v) for v in Path("/proc/stat").read_text().split("\n", 1)[0].split()[1:]]
+    return sum(fields[:8]), fields[7]
 
 
 def _self_cpu() -> float:
@@ -101,9 +111,11 @@ def measure(layout: str, fifo: bool, seconds: float, domain_id: int) -> dict[str
         pids = {name: p.pid for name, p in g.processes.items() if p.pid is not None}
         cpu0 = {name: _cpu_seconds(pid) for name, pid in pids.items()}
         self0 = _self_cpu()
+        ticks0 = _machine_ticks()
         t0 = time.monotonic()
         g.run(seconds)
         wall = time.monotonic() - t0
+        ticks1 = _machine_ticks()
         cpu = {name: 100.0 * (_cpu_seconds(pid) - cpu0[name]) / wall
                for name, pid in pids.items()}
         cpu["harness"] = 100.0 * (_self_cpu() - self0) / wall
@@ -111,7 +123,9 @@ def measure(layout: str, fifo: bool, seconds: float, domain_id: int) -> dict[str
         marks.append((time.time(), end))
         g.run(0.5)
     out: dict[str, Any] = {"layout": layout, "realtime": realtime_used, "seconds": wall,
-                           "cpu_percent": cpu, "cpu_total_percent": sum(cpu.values())}
+                           "cpu_percent": cpu, "cpu_total_percent": sum(cpu.values()),
+                           "steal_percent": 200.0 * (ticks1[1] - ticks0[1])
+                           / max(1, ticks1[0] - ticks0[0])}
     a, b = start, end
     consumed = {
         "/master/controller": _d(a, b, "/master/controller", "steps")
@@ -178,9 +192,10 @@ def _ms(x: float) -> str:
 
 def report(runs: list[dict[str, Any]]) -> str:
     """One table row per run, and the targets."""
-    lines = ["| layout | scheduling | CPU total (% of 200) | per process | consumed (min) | "
-             "recorded (min) | jitter p50/p99 | added latency p50/p99 | delay error p50/p99 |",
-             "|---|---|---|---|---|---|---|---|---|"]
+    lines = ["| layout | scheduling | CPU total (% of 200) | host steal | per process | "
+             "consumed (min) | recorded (min) | jitter p50/p99 | added latency p50/p99 | "
+             "delay error p50/p99 |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
     for m in runs:
         per = ", ".join(f"{n} {c:.0f}" for n, c in m["cpu_percent"].items())
         consumed = min(m["consumed"].values())
@@ -193,12 +208,14 @@ def report(runs: list[dict[str, Any]]) -> str:
         error50 = max(m[f"channel_{d}"]["delay_error_p50_s"] for d in ("forward", "backward"))
         lines.append(
             f"| {m['layout']} | {'SCHED_FIFO' if m['realtime'] else 'normal'} | "
-            f"{m['cpu_total_percent']:.0f} | {per} | {100 * consumed:.2f} % | "
+            f"{m['cpu_total_percent']:.0f} | {m['steal_percent']:.0f} | {per} | "
+            f"{100 * consumed:.2f} % | "
             f"{100 * recorded:.2f} % | {_ms(jitter50)} / {_ms(jitter)} | "
             f"{_ms(added50)} / {_ms(added)} | {_ms(error50)} / {_ms(error)} |")
     lines.append("")
     lines.append("targets: CPU ≤ 100 % of the machine's 200 %, consumed and recorded ≥ 99.5 %, "
-                 "added latency p99 ≤ 2 ms, channel delay error p99 ≤ 1 ms")
+                 "added latency p99 ≤ 2 ms, channel delay error p99 ≤ 1 ms; host steal: % of "
+                 "the 200 % the virtual machine's host took while the run was measured")
     for m in runs:
         worst = min(m["consumed"], key=m["consumed"].__getitem__)
         worst_rec = min(m["recorded"], key=m["recorded"].__getitem__)
