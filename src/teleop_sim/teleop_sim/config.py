@@ -51,10 +51,11 @@ PARAMETERS: list[Param] = [
           "the period it arrived in, 1 from the next (a CiA 402 drive in CST applies a "
           "setpoint at the SYNC after it arrives)", 0, 100, read_only=True,
           reason="the setpoint queue is built at start-up"),
-    Param("catch_up", 30, "with its controller in the process: a tick that wakes up to this "
-          "many periods late runs each of them (state, control, publish), so a short stall "
-          "of the process loses no period; later than that, or standalone, it advances the "
-          "missed periods in one step under the held command (1: always so)", 1, 1000),
+    Param("catch_up", 30, "real time, with its controller in the process: a tick that wakes "
+          "up to this many periods late runs each of them (state, control, publish), so a "
+          "short stall of the process loses no period; later than that, or standalone, it "
+          "advances the missed periods in one step under the held command (1: always so)",
+          1, 1000),
     Param("publish_clock", False, "publish /clock and run on simulated time", read_only=True,
           reason="the time base cannot change while running"),
     Param("time_scale", 1.0, "simulated seconds per real second with publish_clock", 0.01,

@@ -215,6 +215,14 @@ class SimNode(Node):
             self._next_wall = (wall if self.publish_clock else start) + self._wall_period
             return self._wall_period
         if wall >= self._next_wall:
+            if self.publish_clock:
+                # Simulated time is this node's to give: a late tick runs one period and the
+                # schedule slips, so the clock never runs faster than `time_scale` and no
+                # period is skipped (slower only as far as the machine forces it).
+                self._tick(1)
+                late = wall - self._next_wall > self._wall_period
+                self._next_wall = (wall if late else self._next_wall) + self._wall_period
+                return self._next_wall - pace()
             periods = 1 + int((wall - self._next_wall) / self._wall_period)
             # Catching up needs the controller in this thread: a standalone device, like a
             # drive on its bus, runs on and its controller takes what it gets.
