@@ -165,10 +165,9 @@ class SimNode(Node):
         assert self.base is not None
         behaviour = self.behaviour
         force = behaviour.period(self.stamp)
-        if behaviour.zero_force != self._safe_log.safe:
-            self._safe_log.update(
-                behaviour.zero_force,
-                f"no command for {behaviour.command_timeout_s:g} s: zero force")
+        self._safe_log.update(
+            behaviour.zero_force,
+            f"no command for {behaviour.command_timeout_s:g} s: zero force")
         reading = self.device.advance(force, periods * self.dt)
         self.k += periods
         self.overruns += periods - 1
