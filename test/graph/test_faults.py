@@ -82,8 +82,7 @@ def test_kill_and_restart(tmp_path: Path, ros_domain: int) -> None:
     with graph as g:
         g.wait_connected(30.0)
         obs = observe(g, [topics.MASTER_DEVICE_COMMAND, topics.SLAVE_STATE,
-                          topics.SLAVE_DEVICE_COMMAND, topics.REMOTE_SLAVE_STATE,
-                          topics.SLAVE_DEVICE_STATE])
+                          topics.SLAVE_DEVICE_COMMAND, topics.SLAVE_DEVICE_STATE])
         master_cmd = obs.joint[topics.MASTER_DEVICE_COMMAND]
         slave_state = obs.joint[topics.SLAVE_STATE]
         slave_cmd = obs.joint[topics.SLAVE_DEVICE_COMMAND]

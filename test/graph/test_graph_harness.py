@@ -67,7 +67,7 @@ def test_configs_parse_and_bad_configs_are_reported(tmp_path: Path, ros_domain: 
     assert sim.time == "sim"
     assert sim.processes == default.processes
     assert sim.params[: len(default.params)] == default.params
-    assert sim.expect["/clock"] == (1, 6)
+    assert sim.expect["/clock"] == (1, 2)
 
     with pytest.raises(ConfigError, match=r"known: .*default"):
         load_config("no-such-config")

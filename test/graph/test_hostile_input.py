@@ -203,10 +203,11 @@ def _check(obs: Observation, case: Case, first: float, last: float) -> list[str]
     over = sum(1 for s in window if abs(s.effort) > CONTACT_FORCE_LIMIT_N) * 1e-3
     if over > MAX_OVER_S:
         problems.append(f"commanded beyond {CONTACT_FORCE_LIMIT_N} N for {over:.3f} s")
-    # Back to normal: the master commands forces again (safe = exactly zero) and the slave
-    # follows commands again (its state carries the echo stamp), by 1 s after the attack.
+    # Back to normal: the master applies forces again (its safe state commands exactly zero)
+    # and the slave follows commands again (its state carries the echo stamp), by 1 s after
+    # the attack.
     end = last + RECOVERY_S
-    master = [s for s in obs.joint[topics.MASTER_DEVICE_COMMAND] if last < s.stamp <= end]
+    master = [s for s in obs.joint[topics.MASTER_DEVICE_STATE] if last < s.stamp <= end]
     slave = [s for s in obs.joint[topics.SLAVE_STATE] if last < s.stamp <= end]
     if not any(s.effort != 0.0 for s in master[-50:]):
         problems.append("master not back to normal within 1 s")
@@ -226,14 +227,14 @@ def _run(tmp_path: Path, domain: int, config: str, cases: list[Case]) -> None:
     problems: list[str] = []
     with graph as g:
         g.wait_connected(60.0)
-        obs = observe(g, [topics.MASTER_DEVICE_COMMAND, topics.SLAVE_DEVICE_COMMAND,
-                          topics.SLAVE_STATE, topics.REMOTE_SLAVE_STATE,
-                          topics.REMOTE_SLAVE_COMMAND, topics.SLAVE_DEVICE_STATE,
-                          topics.MASTER_DEVICE_STATE])
+        # What the checks read, and the genuine streams the cases forge from: each observed
+        # 1 kHz topic costs the test process and the publisher (docs/nodes.md, "Measured").
+        observed = {topics.MASTER_DEVICE_STATE, topics.SLAVE_DEVICE_STATE, topics.SLAVE_STATE}
+        obs = observe(g, sorted(observed | {case.genuine for case in cases}))
         status = watch(g)
         g.start_scenario()
         g.spin_until(lambda: any(s.effort != 0.0 for s in obs.joint[
-            topics.MASTER_DEVICE_COMMAND][-50:]) and bool(obs.joint[topics.SLAVE_STATE])
+            topics.MASTER_DEVICE_STATE][-50:]) and bool(obs.joint[topics.SLAVE_STATE])
             and math.isfinite(obs.joint[topics.SLAVE_STATE][-1].echo_stamp), 30.0,
             "the teleoperation to run")
         g.run(1.0)

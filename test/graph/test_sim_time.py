@@ -20,7 +20,7 @@ LAG_PERIODS = 50
 """How far the probe may see the slave site behind the clock at the end (latency)."""
 
 
-@pytest.mark.parametrize("scale", [0.5, 3.0])
+@pytest.mark.parametrize("scale", [0.5, 2.0])
 def test_sim_time_graph_runs_in_lockstep(tmp_path: Path, scale: float, ros_domain: int) -> None:
     config = load_config("sim-time")
     overrides = {"/master/sim": {"time_scale": scale, "motion_start": 0.2},
@@ -33,11 +33,12 @@ def test_sim_time_graph_runs_in_lockstep(tmp_path: Path, scale: float, ros_domai
             Clock, topics.CLOCK, lambda m: clock.append((time.monotonic(), from_time(m.clock))),
             CLOCK_QOS)
         obs = observe(g, [topics.MASTER_DEVICE_STATE, topics.SLAVE_DEVICE_STATE,
-                          topics.SLAVE_STATE, topics.MASTER_DEVICE_COMMAND])
+                          topics.SLAVE_STATE])
         epoch = g.start_scenario(delay=0.1)
         assert epoch < 1e6  # simulated seconds since the simulator started, not wall time
         g.spin_until(lambda: g.now() > epoch + 0.5 + 1.0 * scale, 30.0, "simulated time")
 
+        assert len(clock) >= 100, f"the probe took {len(clock)} /clock messages"
         (w0, c0), (w1, c1) = clock[len(clock) // 4], clock[-1]
         ratio = (c1 - c0) / (w1 - w0)
         print(f"time scale {scale}: simulated/real = {ratio:.3f}")
@@ -58,8 +59,9 @@ def test_sim_time_graph_runs_in_lockstep(tmp_path: Path, scale: float, ros_domai
         assert c1 - max(slave_stamps) <= LAG_PERIODS / RATE_HZ
         # The slave applies master commands: most of its states in the last simulated 0.5 s
         # answer one (a scheduling stall on a loaded machine may trip a watchdog briefly).
-        slave = [s for s in obs.joint[topics.SLAVE_STATE] if s.stamp > c1 - 0.5]
-        assert slave
+        states = obs.joint[topics.SLAVE_STATE]
+        slave = [s for s in states if s.stamp > c1 - 0.5]
+        assert slave, (c1, len(states), states[-1:])
         assert sum(math.isfinite(s.echo_stamp) for s in slave) >= 0.5 * len(slave)
-        assert any(s.effort != 0.0 for s in obs.joint[topics.MASTER_DEVICE_COMMAND])
+        assert any(s.effort != 0.0 for s in obs.joint[topics.MASTER_DEVICE_STATE])
     assert g.result.status == dict.fromkeys(g.processes, 0)

@@ -13,6 +13,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from rclpy.serialization import deserialize_message, serialize_message
 from ros_messages import from_joint_state, to_joint_state
+from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from teleop_core.samples import JointSample
 from teleop_core.wire import (
@@ -22,6 +23,7 @@ from teleop_core.wire import (
     decode_joint_state,
     decode_or_nan,
     decode_wrench,
+    encode_clock,
     encode_joint_arrays,
     encode_joint_state,
     encode_wrench,
@@ -99,6 +101,13 @@ def test_wrench_round_trip() -> None:
     ref.header.stamp.sec, ref.header.stamp.nanosec = 7, 5
     ref.wrench.force.x = 2.0
     assert decode_wrench(serialize_message(ref)) == (7.000000005, 2.0)
+
+
+@pytest.mark.parametrize("stamp", [0.0, 3.25, 1_797_599_412.561558])
+def test_clock_encode_equals_rclpy(stamp: float) -> None:
+    ref = Clock()
+    ref.clock.sec, ref.clock.nanosec = stamp_fields(stamp)
+    assert encode_clock(stamp) == serialize_message(ref)
 
 
 def test_environment_codec_equals_rclpy() -> None:

@@ -36,6 +36,7 @@ from rcl_interfaces.srv import SetParameters
 from rclpy.client import Client
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.qos import HistoryPolicy, QoSProfile
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 from teleop_core.bag.merge import merge_bags
@@ -44,6 +45,7 @@ from teleop_core.samples import EnvironmentEstimate, JointSample
 from teleop_core.wire import decode_environment, decode_joint_state, decode_wrench, ns_to_stamp
 from teleop_runtime.contract import CONTROL_QOS, ENVIRONMENT_QOS, EVENT_QOS
 from teleop_runtime.diagnostics import DIAGNOSTICS_TOPIC
+from teleop_runtime.inputs import PolledInput, destroy_inputs
 from teleop_runtime.session import RECORD_VARIABLE, Session
 
 from teleop_bringup.bag_tools import record_command
@@ -83,6 +85,15 @@ scheduling: under SCHED_FIFO it would push the real-time share past the kernel's
 limit (95 %) and stall the whole chain."""
 POLL_S = 0.02
 """Longest probe spin between two process checks (s)."""
+OBSERVE_DEPTH = 1000
+"""History of each observed topic between two probe spins (1 s of a 1 kHz stream)."""
+MATCH_TIMEOUT_S = 10.0
+"""How long `observe` waits for its subscriptions to match the graph's publishers (s)."""
+RESEND_S = 1.0
+"""A parameter request unanswered this long is sent again (s). Fast DDS drops a service's
+response when the server has not yet matched the client's response reader (it waits 100 ms,
+then gives up: ros2/rmw_fastrtps#390); setting a parameter is idempotent, so resending is
+safe."""
 RecorderKind = Literal["composed", "process"]
 """Who records: every process its own publications (merged at the end), or a subscriber."""
 
@@ -315,6 +326,8 @@ class Graph:
 
     def _stop_probe(self) -> None:
         if self._session is not None:
+            if self._node is not None:
+                destroy_inputs(self._node)  # `observe`'s polled topics
             self._session.close()
             self._session = None
             self._node = None
@@ -325,6 +338,12 @@ class Graph:
         if self._node is None:
             raise TeleopError("the graph is not running")
         return self._node
+
+    def add_wake(self, wake: Callable[[], float]) -> None:
+        """Run `wake` at every probe spin (before its callbacks; `teleop_runtime.session`)."""
+        if self._session is None:
+            raise TeleopError("the graph is not running")
+        self._session.add_wake(wake)
 
     def now(self) -> float:
         """The probe's ROS time (s): system time, or /clock in sim-time configs."""
@@ -396,7 +415,11 @@ class Graph:
         """Wait until every expected connection exists (and the recorder subscribes to what
         it records); returns the wall seconds it took."""
         start = time.monotonic()
-        while missing := self.missing() + self._not_recorded():
+        # The start nodes' parameter clients now: their discovery (request and response
+        # endpoints) completes while the rest connects, before `start_scenario` calls them.
+        starters = [self._parameter_client(name) for name in self.config.start]
+        while missing := self.missing() + self._not_recorded() + [
+                f"{c.srv_name}: not ready" for c in starters if not c.service_is_ready()]:
             if time.monotonic() - start > timeout:
                 raise TeleopError(f"graph not connected after {timeout:g} s: "
                                   + "; ".join(missing))
@@ -417,20 +440,36 @@ class Graph:
         self, node_name: str, values: Mapping[str, Any], timeout: float = 10.0
     ) -> list[SetParametersResult]:
         """Set parameters on a graph node through its parameter service; the results."""
-        client = self._parameter_clients.get(node_name)
-        if client is None:
-            client = self.node.create_client(SetParameters, f"{node_name}/set_parameters")
-            self._parameter_clients[node_name] = client
+        client = self._parameter_client(node_name)
+        start = time.monotonic()
         self.spin_until(client.service_is_ready, timeout,
                         f"the parameter service of {node_name}")
         request = SetParameters.Request()
         request.parameters = [Parameter(k, value=v).to_parameter_msg() for k, v in values.items()]
-        future = client.call_async(request)
-        self.spin_until(future.done, timeout, f"set_parameters on {node_name}")
-        response = future.result()
+        futures = [client.call_async(request)]
+        while not any(f.done() for f in futures):
+            waited = time.monotonic() - start
+            if waited > timeout:
+                raise TeleopError(f"timed out after {timeout:g} s waiting for set_parameters "
+                                  f"on {node_name} ({len(futures)} requests sent)")
+            if waited > RESEND_S * len(futures):
+                futures.append(client.call_async(request))
+            self.spin_once(POLL_S)
+        response = next(f for f in futures if f.done()).result()
+        for future in futures:
+            if not future.done():
+                client.remove_pending_request(future)
         if response is None:
             raise TeleopError(f"set_parameters on {node_name}: no response")
         return list(response.results)
+
+    def _parameter_client(self, node_name: str) -> Client:
+        """The probe's (cached) client of `node_name`'s set_parameters service."""
+        client = self._parameter_clients.get(node_name)
+        if client is None:
+            client = self.node.create_client(SetParameters, f"{node_name}/set_parameters")
+            self._parameter_clients[node_name] = client
+        return client
 
     def trigger(self, service: str, timeout: float = 10.0) -> tuple[bool, str]:
         """Call a std_srvs/Trigger service of the graph: (success, message)."""
@@ -483,29 +522,49 @@ def observe(
     wrench: Sequence[str] = (),
     environment: Sequence[str] = (),
 ) -> Observation:
-    """Subscribe the probe to these topics (control QoS; environment: its QoS) and log them."""
+    """Log these topics (control QoS; environment: its QoS) as the probe spins; returns once
+    every topic with a publisher in the graph has matched the probe (TeleopError after
+    `MATCH_TIMEOUT_S`), so that what follows is observed.
+
+    The topics are polled (`teleop_runtime.inputs.PolledInput`, history `OBSERVE_DEPTH`),
+    drained at every probe spin: a callback per message would cost the test process ~100 µs
+    each, and several 1 kHz topics would take a core from the graph under test."""
     node = graph.node
     obs = Observation()
+    streams: list[tuple[PolledInput, Callable[[bytes], Any], list[Any]]] = []
 
-    def logger(decode: Callable[[bytes], Any], out: list[Any]) -> Callable[[bytes], None]:
-        def on(data: bytes) -> None:
-            try:
-                out.append(decode(data))
-            except ValueError:
-                return
-
-        return on
+    def add(msg_class: type, topic: str, qos: QoSProfile, decode: Callable[[bytes], Any],
+            out: list[Any]) -> None:
+        deep = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=OBSERVE_DEPTH,
+                          reliability=qos.reliability, durability=qos.durability)
+        streams.append((PolledInput(node, msg_class, topic, deep, time.time), decode, out))
 
     for topic in joint:
-        node.create_subscription(JointState, topic, logger(
-            decode_joint_state, obs.joint.setdefault(topic, [])), CONTROL_QOS, raw=True)
+        add(JointState, topic, CONTROL_QOS, decode_joint_state, obs.joint.setdefault(topic, []))
     for topic in wrench:
-        node.create_subscription(WrenchStamped, topic, logger(
-            decode_wrench, obs.wrench.setdefault(topic, [])), EVENT_QOS, raw=True)
+        add(WrenchStamped, topic, EVENT_QOS, decode_wrench, obs.wrench.setdefault(topic, []))
     for topic in environment:
-        node.create_subscription(JointState, topic, logger(
-            decode_environment, obs.environment.setdefault(topic, [])), ENVIRONMENT_QOS,
-            raw=True)
+        add(JointState, topic, ENVIRONMENT_QOS, decode_environment,
+            obs.environment.setdefault(topic, []))
+
+    def drain() -> float:
+        for stream, decode, out in streams:
+            for data, _ in stream.take():
+                try:
+                    out.append(decode(data))
+                except ValueError:
+                    continue
+        return POLL_S
+
+    graph.add_wake(drain)
+
+    def unmatched() -> list[str]:
+        return [stream.topic for stream, _, _ in streams if stream.publisher_count() == 0
+                and any(i.node_name != PROBE_NAME
+                        for i in node.get_publishers_info_by_topic(stream.topic))]
+
+    graph.spin_until(lambda: not unmatched(), MATCH_TIMEOUT_S,
+                     "the probe's subscriptions to match their publishers")
     return obs
 
 

@@ -106,6 +106,10 @@ class ChannelNode(Node):
         self.create_timer(p.get_float("statistics_period"), self.publish_statistics)
         self._tolerance = p.get_float("delivery_tolerance")
         self._input_period = p.get_float("input_period")
+        self._simulated = bool(self.get_parameter("use_sim_time").value)
+        """On simulated time the clock stands still between two /clock messages, and each of
+        them wakes the loop: deliveries need no timed wake-up (a wait computed in simulated
+        seconds would spin until the next one), arrivals are taken every `input_period`."""
         self.create_service(Trigger, "~/reset_statistics", self._reset_statistics)
         self._resolve()
 
@@ -206,7 +210,7 @@ class ChannelNode(Node):
                 assert route.publisher is not None
                 route.publisher.publish(data)
             due = line.next_due()
-            if due is not None:
+            if due is not None and not self._simulated:
                 timeout = min(timeout, due - now)
         if self._pending:
             wall = time.monotonic()

@@ -18,6 +18,7 @@ import weakref
 from collections.abc import Callable
 
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile
 
 _COMPANIONS: weakref.WeakKeyDictionary[Node, Node] = weakref.WeakKeyDictionary()
@@ -27,9 +28,11 @@ def _companion(owner: Node) -> Node:
     """The hidden node that holds `owner`'s polled subscriptions (made on first use)."""
     node = _COMPANIONS.get(owner)
     if node is None:
+        # No clock of its own: on simulated time it would take /clock for nothing.
         node = Node(f"_{owner.get_name()}_inputs", context=owner.context,
                     namespace=owner.get_namespace(), enable_rosout=False,
-                    start_parameter_services=False)
+                    start_parameter_services=False,
+                    parameter_overrides=[Parameter("use_sim_time", value=False)])
         _COMPANIONS[owner] = node
     return node
 
@@ -52,6 +55,10 @@ class PolledInput:
             msg_class, topic, _never_called, qos, raw=True)
         self.topic: str = self._sub.topic_name
         self._clock = clock if owner.get_parameter("use_sim_time").value else None
+
+    def publisher_count(self) -> int:
+        """Publishers matched with this input."""
+        return self._sub.get_publisher_count()
 
     def take(self) -> list[tuple[bytes, float]]:
         """Every message received since the last take, oldest first: (CDR bytes, arrival

@@ -8,7 +8,8 @@ harness's probe. The order is always the same:
    SIGINT/SIGTERM handler, `run`, only sets the stop flag); `environment` (discovery range,
    DDS profile), which rcl reads from the process environment at init, is applied around the
    init only and restored after;
-2. nodes are built on that context and added to one `EventsExecutor`; `spin_once(timeout)`
+2. nodes are built on that context and added to one `EventsExecutor` (on simulated time
+   their clocks share one /clock input, `teleop_runtime.clock`); `spin_once(timeout)`
    first runs the nodes' paced work (`Wake` callbacks: a device period, a channel delivery,
    the estimator's batch) and then waits for at most the shortest time they ask for;
 3. `close`: each node is removed from the executor, the executor shut down, each node
@@ -50,6 +51,8 @@ from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 from rclpy.utilities import try_shutdown
 from teleop_core.errors import StopRequested, TeleopError
+
+from teleop_runtime.clock import SimulatedClock
 
 if TYPE_CHECKING:
     from teleop_runtime.recording import ProcessRecorder
@@ -114,12 +117,15 @@ class Session:
             rclpy.init(args=list(args) if args is not None else [], context=self.context,
                        domain_id=domain_id, signal_handler_options=SignalHandlerOptions.NO)
         self.executor = EventsExecutor(context=self.context)
+        self.clock = SimulatedClock()
+        """The simulated time of the session's nodes that use it (one /clock input)."""
         self.nodes: list[Node] = []
         self._wakes: list[Wake] = []
         self._closed = False
 
     def add(self, node: Node, wake: Wake | None = None) -> None:
         """Spin `node` (built on `self.context`); `wake` does its paced work (see `Wake`)."""
+        self.clock.attach(node)
         self.executor.add_node(node)
         self.nodes.append(node)
         if wake is not None:

@@ -38,9 +38,10 @@ from teleop_core.device import LM2070
 from teleop_core.guards import DEFAULT_FUTURE_TOLERANCE_S, Plausibility
 from teleop_core.parameters import Value
 from teleop_core.samples import JointSample
-from teleop_core.wire import decode_or_nan, encode_joint_state, encode_wrench
+from teleop_core.wire import decode_or_nan, encode_clock, encode_joint_state, encode_wrench
+from teleop_runtime.clock import SimulatedClock
 from teleop_runtime.composition import DeviceController
-from teleop_runtime.contract import CLOCK_QOS, CONTROL_QOS, EVENT_QOS, from_time, now_s, to_time
+from teleop_runtime.contract import CLOCK_QOS, CONTROL_QOS, EVENT_QOS, now_s
 from teleop_runtime.diagnostics import Diagnostics, TransitionLog
 from teleop_runtime.outlet import EvaluationOutlet, Outlet
 from teleop_runtime.parameters import Parameters
@@ -56,8 +57,10 @@ class SimNode(Node):
 
     def __init__(
         self, context: Context | None = None, name: str = NODE_NAME,
-        namespace: str | None = None,
+        namespace: str | None = None, *, clock: SimulatedClock,
     ) -> None:
+        """`clock`: the process's simulated time, which this node drives (`publish_clock`)
+        or steps on (`use_sim_time`)."""
         super().__init__(name, context=context, namespace=namespace)
         self.params = p = Parameters(self, PARAMETERS, validate=validate, apply=self._apply)
         self.role = p.get_str("role")
@@ -81,13 +84,14 @@ class SimNode(Node):
         self._clock_pub = (
             Outlet(self, Clock, topics.CLOCK, CLOCK_QOS) if self.publish_clock else None
         )
+        self._set_clock = clock.drive() if self.publish_clock else None
         self._command_sub: Subscription | None = self.create_subscription(
             JointState, topics.MASTER_DEVICE_COMMAND if master else topics.SLAVE_DEVICE_COMMAND,
             self._on_command, CONTROL_QOS, raw=True,
         )
         self._controller: DeviceController | None = None
         if self.stepped:
-            self.create_subscription(Clock, topics.CLOCK, self._on_clock, CLOCK_QOS)
+            clock.listen(self._on_clock)
         self.k = 0
         self.base: float | None = None
         self.behaviour = DeviceBehaviour(
@@ -174,9 +178,9 @@ class SimNode(Node):
         self.samples += 1
         stamp = self.base + self.k * self.dt
         if self._clock_pub is not None:
-            clock = Clock()
-            clock.clock = to_time(stamp)
-            self._clock_pub.publish_message(clock)
+            assert self._set_clock is not None
+            self._set_clock(stamp)  # the process's clocks first: its controller's period
+            self._clock_pub.publish(encode_clock(stamp))
         _, position, velocity, effort, echo = reading.sample
         sample = JointSample(stamp, position, velocity, effort, echo)
         if self._controller is None or self._state_pub.wanted:
@@ -190,8 +194,8 @@ class SimNode(Node):
             if command is not None:
                 self._take_command(stamp, command)
 
-    def _on_clock(self, msg: Clock) -> None:
-        t = from_time(msg.clock)
+    def _on_clock(self, t: float) -> None:
+        """Stepped mode: a new simulated time `t` (s) from /clock."""
         if self.base is None:
             self._start(t)
             return
@@ -239,7 +243,7 @@ def component(
     session: Session, name: str = NODE_NAME, namespace: str | None = None
 ) -> Component:
     """The node on `session`'s context, with its paced work."""
-    node = SimNode(session.context, name, namespace)
+    node = SimNode(session.context, name, namespace, clock=session.clock)
     return node, node.wake
 
 

@@ -62,6 +62,16 @@ def decode_or_nan(data: bytes) -> JointSample:
         return _MALFORMED
 
 
+_CLOCK = struct.Struct("<4siI")
+_CDR_LE = b"\x00\x01\x00\x00"
+
+
+def encode_clock(stamp: float) -> bytes:
+    """CDR of a rosgraph_msgs/Clock at `stamp` (s)."""
+    sec, nanosec = stamp_fields(stamp)
+    return _CLOCK.pack(_CDR_LE, sec, nanosec)
+
+
 def encode_wrench(stamp: float, force_x: float, frame: str = "") -> bytes:
     """CDR of a geometry_msgs/WrenchStamped with only force.x set (N)."""
     sec, nanosec = stamp_fields(stamp)
