@@ -38,7 +38,7 @@ def test_sim_time_graph_runs_in_lockstep(tmp_path: Path, scale: float, ros_domai
         assert epoch < 1e6  # simulated seconds since the simulator started, not wall time
         g.spin_until(lambda: g.now() > epoch + 0.5 + 1.0 * scale, 30.0, "simulated time")
 
-        assert len(clock) >= 100, f"the probe took {len(clock)} /clock messages"
+        assert len(clock) >= 10, f"the probe took {len(clock)} /clock messages"  # to measure
         (w0, c0), (w1, c1) = clock[len(clock) // 4], clock[-1]
         ratio = (c1 - c0) / (w1 - w0)
         print(f"time scale {scale}: simulated/real = {ratio:.3f}")

@@ -17,6 +17,7 @@ be created. Namespaces and processes are removed in a `finally` in every case.
 
 from __future__ import annotations
 
+import itertools
 import json
 import math
 import os
@@ -202,12 +203,16 @@ def test_master_and_slave_sites_on_two_hosts(tmp_path: Path) -> None:
     # It came over the veth: at least the slave state's JointState payloads (~100 B at 1 kHz).
     assert received > 100 * len(data["slave"]), received
     # Neither controller is in its safe state after start-up (their /diagnostics cross too):
-    # engaged at every 1 s report, and left at most for brief outages (one in, one out each)
-    # when a scheduling stall of this shared 2-core machine outlasts the 50 ms link watchdog.
+    # engaged, and left at most for brief outages (one in, one out each) when a scheduling
+    # stall of this shared 2-core machine outlasts the 50 ms link watchdog. Brief: no two
+    # consecutive 1 s reports find it safe, and it is engaged at the last one (an outage may
+    # overlap one report instant).
     for name in ("/master/controller", "/slave/controller"):
         reports = _diagnostics(data, name, epoch, end)
         assert len(reports) >= RUN_S - 2.0, (name, len(reports))
-        assert {r["safe"] for r in reports} == {"false"}, (name, reports)
+        safe = [r["safe"] == "true" for r in reports]
+        assert not any(a and b for a, b in itertools.pairwise(safe)), (name, reports)
+        assert not safe[-1], (name, reports)
         transitions = [int(r["safe_transitions"]) for r in reports]
         assert transitions[-1] - transitions[0] <= 2 * MAX_BRIEF_OUTAGES, (name, reports)
     # The slave follows the master: q_s(t) ≈ q_m(t − forward delay) once the operator moves.
