@@ -36,14 +36,14 @@ from rcl_interfaces.srv import SetParameters
 from rclpy.client import Client
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import HistoryPolicy, QoSProfile
+from rclpy.qos import QoSProfile
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 from teleop_core.bag.merge import merge_bags
 from teleop_core.errors import ConfigError, StopRequested, TeleopError
 from teleop_core.samples import EnvironmentEstimate, JointSample
 from teleop_core.wire import decode_environment, decode_joint_state, decode_wrench, ns_to_stamp
-from teleop_runtime.contract import CONTROL_QOS, ENVIRONMENT_QOS, EVENT_QOS
+from teleop_runtime.contract import CONTROL_QOS, ENVIRONMENT_QOS, EVENT_QOS, deep
 from teleop_runtime.diagnostics import DIAGNOSTICS_TOPIC
 from teleop_runtime.inputs import PolledInput, destroy_inputs
 from teleop_runtime.session import RECORD_VARIABLE, Session
@@ -85,8 +85,6 @@ scheduling: under SCHED_FIFO it would push the real-time share past the kernel's
 limit (95 %) and stall the whole chain."""
 POLL_S = 0.02
 """Longest probe spin between two process checks (s)."""
-OBSERVE_DEPTH = 1000
-"""History of each observed topic between two probe spins (1 s of a 1 kHz stream)."""
 MATCH_TIMEOUT_S = 10.0
 """How long `observe` waits for its subscriptions to match the graph's publishers (s)."""
 RESEND_S = 1.0
@@ -526,18 +524,17 @@ def observe(
     every topic with a publisher in the graph has matched the probe (TeleopError after
     `MATCH_TIMEOUT_S`), so that what follows is observed.
 
-    The topics are polled (`teleop_runtime.inputs.PolledInput`, history `OBSERVE_DEPTH`),
-    drained at every probe spin: a callback per message would cost the test process ~100 µs
-    each, and several 1 kHz topics would take a core from the graph under test."""
+    The topics are polled (`teleop_runtime.inputs.PolledInput`, their QoS with a history of
+    `SAMPLE_DEPTH`), drained at every probe spin: a callback per message would cost the test
+    process ~100 µs each, and several 1 kHz topics would take a core from the graph under
+    test."""
     node = graph.node
     obs = Observation()
     streams: list[tuple[PolledInput, Callable[[bytes], Any], list[Any]]] = []
 
     def add(msg_class: type, topic: str, qos: QoSProfile, decode: Callable[[bytes], Any],
             out: list[Any]) -> None:
-        deep = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=OBSERVE_DEPTH,
-                          reliability=qos.reliability, durability=qos.durability)
-        streams.append((PolledInput(node, msg_class, topic, deep, time.time), decode, out))
+        streams.append((PolledInput(node, msg_class, topic, deep(qos), time.time), decode, out))
 
     for topic in joint:
         add(JointState, topic, CONTROL_QOS, decode_joint_state, obs.joint.setdefault(topic, []))

@@ -24,7 +24,7 @@ from teleop_core.parameters import Value
 from teleop_core.samples import JointSample
 from teleop_core.wire import MalformedMessageError, encode_environment
 from teleop_core.wire.checked import decode_checked
-from teleop_runtime.contract import CONTROL_QOS, ENVIRONMENT_QOS, ros_clock
+from teleop_runtime.contract import ENVIRONMENT_QOS, SAMPLE_QOS, ros_clock
 from teleop_runtime.diagnostics import Diagnostics
 from teleop_runtime.outlet import Outlet
 from teleop_runtime.parameters import Parameters
@@ -53,7 +53,7 @@ class EstimatorNode(Node):
         self._next = -float("inf")
         self._pub = Outlet(self, JointState, topics.SLAVE_ENVIRONMENT, ENVIRONMENT_QOS)
         self._state_sub: Subscription | None = self.create_subscription(
-            JointState, topics.SLAVE_STATE, self._on_state, CONTROL_QOS, raw=True)
+            JointState, topics.SLAVE_STATE, self._on_state, SAMPLE_QOS, raw=True)
         self._batch: deque[JointSample] = deque()
         self.received = 0
         self.largest_batch = 0

@@ -6,6 +6,9 @@ Topic names are `teleop_core.topics`; message layouts and their CDR codec are
 - control streams (device state/command, controller state, slave command and their delayed
   copies): BEST_EFFORT, KEEP_LAST 10, VOLATILE. A late control sample is worthless, so
   nothing is retransmitted; order and freshness are checked from the stamps by the receiver.
+  A reader that needs every sample of such a stream (the estimator in a process of its own,
+  the harness's probe) subscribes with `SAMPLE_QOS`: the same, with a history of 1 000, so
+  that a stall of its thread loses nothing that reached its process.
 - environment estimate: RELIABLE, KEEP_LAST 1, TRANSIENT_LOCAL, so that a master that joins
   late still gets the latest model.
 - statistics and ground truth: RELIABLE, KEEP_LAST 10.
@@ -40,6 +43,18 @@ EVENT_QOS = QoSProfile(
     reliability=ReliabilityPolicy.RELIABLE,
     durability=DurabilityPolicy.VOLATILE,
 )
+SAMPLE_DEPTH = 1000
+"""History of a reader that needs every sample (1 s of a 1 kHz stream)."""
+
+
+def deep(profile: QoSProfile) -> QoSProfile:
+    """`profile` with a history of `SAMPLE_DEPTH`, for a reader that needs every sample."""
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=SAMPLE_DEPTH,
+                      reliability=profile.reliability, durability=profile.durability)
+
+
+SAMPLE_QOS = deep(CONTROL_QOS)
+"""A control stream read by a consumer that needs every sample (see the module doc)."""
 CLOCK_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST,
     depth=1,
