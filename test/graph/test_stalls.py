@@ -23,6 +23,11 @@ pytestmark = pytest.mark.ros
 SHORT_S = 0.02
 """Freeze length: well inside the 35 ms stale timeout, with room for scheduling."""
 LONG_S = 0.3
+SPACING_S = 0.5
+"""Between two freezes (s). A freeze's gap reaches the other site one channel delay (300 ms)
+later: with freezes 0.3 s apart it arrived as the next one began, two 20 ms stalls made one
+40 ms outage, beyond the watchdog, and the master went safe (in 2 of 3 runs alone on a quiet
+machine). 0.5 s keeps the delayed gaps 0.2 s away from the freezes."""
 
 
 def _freeze(g: Graph, name: str, seconds: float) -> float:
@@ -71,7 +76,7 @@ def test_short_stalls_leave_the_predictor_alone_long_ones_are_safe(
         frozen = []
         for name in ("master", "slave", "channel") * 3:
             frozen.append((name, round(1e3 * _freeze(g, name, SHORT_S), 1)))
-            g.run(0.3)
+            g.run(SPACING_S)
         g.run(1.2)
         after_short = _counters(status)
         # The predictor never restarted, the master never left its law. (The slave may hold
