@@ -37,11 +37,6 @@ class SimulatedClock:
         self._subscription: Subscription | None = None
         self._driven = False
 
-    @property
-    def driven(self) -> bool:
-        """True when a node of this process is the clock's source (no subscription)."""
-        return self._driven
-
     def attach(self, node: Node) -> None:
         """Put `node`'s clock on this process clock when the node uses simulated time; the
         first such node hosts the one /clock subscription (unless the clock is driven)."""

@@ -8,6 +8,7 @@ import struct
 
 from teleop_core.samples import EnvironmentEstimate, JointSample
 from teleop_core.wire.layouts import (
+    LE_HEADER,
     MalformedMessageError,
     echo_offset,
     environment_template,
@@ -63,13 +64,12 @@ def decode_or_nan(data: bytes) -> JointSample:
 
 
 _CLOCK = struct.Struct("<4siI")
-_CDR_LE = b"\x00\x01\x00\x00"
 
 
 def encode_clock(stamp: float) -> bytes:
     """CDR of a rosgraph_msgs/Clock at `stamp` (s)."""
     sec, nanosec = stamp_fields(stamp)
-    return _CLOCK.pack(_CDR_LE, sec, nanosec)
+    return _CLOCK.pack(LE_HEADER, sec, nanosec)
 
 
 def encode_wrench(stamp: float, force_x: float, frame: str = "") -> bytes:
