@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import itertools
 import os
-from collections.abc import Iterator
+from collections.abc import Generator, Iterator
 
 import pytest
 
@@ -47,3 +47,48 @@ def ros_domain_module() -> Iterator[int]:
             yield domain
     finally:
         _HELD.discard(domain)
+
+
+def _cpu_ticks() -> tuple[int, int, int] | None:
+    """(steal, idle incl. iowait, total) ticks of the machine since boot (/proc/stat)."""
+    try:
+        with open("/proc/stat", encoding="ascii") as f:
+            fields = [int(x) for x in f.readline().split()[1:9]]
+    except (OSError, ValueError):
+        return None
+    return fields[7], fields[3] + fields[4], sum(fields)
+
+
+@pytest.hookimpl(wrapper=True)
+def pytest_runtest_call(item: pytest.Item) -> Generator[None, None, None]:
+    """Measure what the machine did while a live (`ros`) test ran: its report carries the
+    host's steal and the busy CPU, in % of all cores (a section shown with a failure)."""
+    if item.get_closest_marker("ros") is None:
+        return (yield)
+    start = _cpu_ticks()
+    try:
+        return (yield)
+    finally:
+        end = _cpu_ticks()
+        if start is not None and end is not None and end[2] > start[2]:
+            total = end[2] - start[2]
+            steal = (end[0] - start[0]) / total
+            busy = 1.0 - steal - (end[1] - start[1]) / total
+            cores = os.cpu_count() or 1
+            item.stash[HOST_LOAD] = (f"host steal {100 * cores * steal:.0f} %, busy "
+                                     f"{100 * cores * busy:.0f} % of {100 * cores} %")
+
+
+HOST_LOAD = pytest.StashKey[str]()
+"""What `pytest_runtest_call` measured for a live test."""
+
+
+@pytest.hookimpl(wrapper=True)
+def pytest_runtest_makereport(
+        item: pytest.Item, call: pytest.CallInfo[None]
+) -> Generator[None, pytest.TestReport, pytest.TestReport]:
+    """Attach the host load measured during a live test's call to its report."""
+    report = yield
+    if call.when == "call" and HOST_LOAD in item.stash:
+        report.sections.append(("host", item.stash[HOST_LOAD]))
+    return report

@@ -113,8 +113,11 @@ def test_default_graph_connects_runs_and_stops_cleanly(tmp_path: Path, ros_domai
         first = int(status["/master/controller"]["steps"])
         g.run(1.2)
         assert int(status["/master/controller"]["steps"]) > first
-        assert status["/master/controller"]["safe"] == "false"
-        assert status["/slave/controller"]["safe"] == "false"
+        # Both sites engaged (a stale link on a starved machine may put one in its safe state
+        # for a moment, which is the watchdog doing its job: test_stalls is about that).
+        g.spin_until(lambda: status["/master/controller"]["safe"] == "false"
+                     and status["/slave/controller"]["safe"] == "false", 5.0,
+                     "both sites engaged")
         assert float(status["channel/forward"]["delivered"]) > 0.0
         pids = [p.pid for p in g.processes.values()]
     assert set(graph.processes) == {"master", "slave", "channel"}

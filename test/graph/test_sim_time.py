@@ -7,9 +7,11 @@ import time
 from pathlib import Path
 
 import pytest
+from diagnostic_msgs.msg import DiagnosticArray
 from rosgraph_msgs.msg import Clock
 from teleop_bringup.graph import Graph, load_config, observe
-from teleop_runtime.contract import CLOCK_QOS, from_time
+from teleop_runtime.contract import CLOCK_QOS, EVENT_QOS, from_time
+from teleop_runtime.diagnostics import DIAGNOSTICS_TOPIC
 
 from teleop_core import topics
 
@@ -32,20 +34,39 @@ def test_sim_time_graph_runs_in_lockstep(tmp_path: Path, scale: float, ros_domai
         g.node.create_subscription(
             Clock, topics.CLOCK, lambda m: clock.append((time.monotonic(), from_time(m.clock))),
             CLOCK_QOS)
+        pacing: list[tuple[float, float, float]] = []
+        """(paced_s, stamp, slipped_s) of each /master/sim report: its own real time."""
+
+        def on_diagnostics(msg: DiagnosticArray) -> None:
+            for s in msg.status:
+                if s.name == "/master/sim":
+                    values = {kv.key: kv.value for kv in s.values}
+                    if values["stamp"] != "nan":
+                        pacing.append((float(values["paced_s"]), float(values["stamp"]),
+                                       float(values["slipped_s"])))
+
+        g.node.create_subscription(DiagnosticArray, DIAGNOSTICS_TOPIC, on_diagnostics,
+                                   EVENT_QOS)
         obs = observe(g, [topics.MASTER_DEVICE_STATE, topics.SLAVE_DEVICE_STATE,
                           topics.SLAVE_STATE])
         epoch = g.start_scenario(delay=0.1)
         assert epoch < 1e6  # simulated seconds since the simulator started, not wall time
-        g.spin_until(lambda: g.now() > epoch + 0.5 + 1.0 * scale, 30.0, "simulated time")
+        g.spin_until(lambda: g.now() > epoch + 0.5 + 1.0 * scale and len(pacing) >= 3, 30.0,
+                     "simulated time")
 
         assert len(clock) >= 10, f"the probe took {len(clock)} /clock messages"  # to measure
         (w0, c0), (w1, c1) = clock[len(clock) // 4], clock[-1]
         ratio = (c1 - c0) / (w1 - w0)
-        print(f"time scale {scale}: simulated/real = {ratio:.3f}")
-        # Never faster than asked; slower only as far as a loaded machine forces it, but still on
-        # the asked side of real time (the pace is wall-clock work, not a unit-test timing).
+        # Never faster than asked (the probe's view of /clock); and on the simulator's own real
+        # time, exactly time_scale except while its schedule slipped (a tick that woke up late:
+        # simulated time stands still meanwhile). How often a loaded machine makes it slip is
+        # printed, not asserted: the pace is checked, not the machine.
+        (r0, s0, slip0), (r1, s1, slip1) = pacing[0], pacing[-1]
+        paced = (s1 - s0) / (r1 - r0 - (slip1 - slip0))
+        print(f"time scale {scale}: simulated/real = {ratio:.3f}; slipped "
+              f"{slip1 - slip0:.3f} of {r1 - r0:.3f} s; simulated/(real - slipped) = {paced:.3f}")
         assert ratio <= 1.2 * scale
-        assert ratio >= (min(0.7 * scale, 1.5) if scale > 1.0 else 0.35 * scale)
+        assert 0.9 * scale <= paced <= 1.1 * scale
 
         # Both sites on the clock's period grid (same phase: multiples of 1/rate from 0), the
         # stepping slave site keeping up with the clock.

@@ -12,6 +12,8 @@ from teleop_bringup.graph import Graph, load_config, observe, watch
 from teleop_core.samples import JointSample
 from teleop_core.wire import encode_joint_state
 from teleop_runtime.contract import CONTROL_QOS
+from teleop_runtime.session import Session
+from teleop_sim.node import SimNode
 
 pytestmark = pytest.mark.ros
 
@@ -72,3 +74,42 @@ def test_device_holds_times_out_and_drops_bad_commands(tmp_path: Path, ros_domai
         assert int(counters["dropped_nonfinite"]) == 1
         assert int(counters["dropped_out_of_order"]) == 1
         assert counters["zero_force"] == "true"
+
+
+def test_the_clock_source_slips_only_when_late_and_says_by_how_much(ros_domain: int) -> None:
+    """publish_clock: one period per tick at time_scale; a tick later than a period runs one
+    period and the schedule slips by its lateness (`slipped_s`), never faster than asked."""
+    args = ["--ros-args", "-p", "publish_clock:=true", "-p", "time_scale:=2.0",
+            "-p", "rate_hz:=100.0", "-p", "role:=master"]
+    with Session("test_pacing", args, domain_id=ros_domain) as session:
+        node = SimNode(session.context, "sim", clock=session.clock)
+        session.add(node, node.wake)
+        real = [100.0]
+        node._pace = lambda: real[0]  # noqa: SLF001 - the real-time clock it paces on
+        period = 0.01 / 2.0
+        assert node.wake() == pytest.approx(period)  # the start: stamp 0, nothing run yet
+        for _ in range(10):  # on time: one period per tick
+            real[0] += period
+            node.wake()
+        assert node.stamp == pytest.approx(0.1)
+        assert node.slipped_s == 0.0
+        real[0] += 0.5 * period  # not due: nothing runs
+        node.wake()
+        assert node.stamp == pytest.approx(0.1)
+        real[0] += 1.1 * period  # 0.6 of a period late: that period, on schedule
+        node.wake()
+        real[0] += 0.45 * period  # the next one due again
+        node.wake()
+        assert node.stamp == pytest.approx(0.12)
+        assert node.slipped_s == 0.0
+        real[0] += 0.25  # a quarter of a second late: one period, then the schedule slips
+        late = real[0] - (100.0 + 13 * period)
+        node.wake()
+        node.wake()
+        assert node.stamp == pytest.approx(0.13)
+        assert node.slipped_s == pytest.approx(late)
+        counters = node.counters()
+        assert counters["paced_s"] == pytest.approx(real[0] - 100.0)
+        # simulated time = time_scale · (real − slipped), to the tick
+        assert node.stamp == pytest.approx(2.0 * (counters["paced_s"] - node.slipped_s),
+                                           abs=0.01)

@@ -103,11 +103,16 @@ class SimNode(Node):
         self.overruns = 0
         self.caught_up = 0
         """Periods run late, one by one, by a tick that woke up late (`catch_up`)."""
+        self.slipped_s = 0.0
+        """With publish_clock: real time (s) the schedule slipped because a tick woke up late
+        (simulated time stood still meanwhile), so after `paced_s` of real time simulated
+        time has run time_scale · (paced_s − slipped_s)."""
         self._catch_up = p.get_int("catch_up")
         self.samples = 0
         self._epoch = p.get_float("epoch")
         self._wall_period = self.dt / p.get_float("time_scale")
         self._next_wall = math.nan
+        self._start_wall = math.nan
         self._pace = time.perf_counter if self.publish_clock else time.time
         self._safe_log = TransitionLog(self, f"{self.role} device")
         Diagnostics(self, f"{self.get_fully_qualified_name()}", self.counters)
@@ -132,6 +137,7 @@ class SimNode(Node):
         b = self.behaviour
         return {
             "samples": self.samples, "overruns": self.overruns, "caught_up": self.caught_up,
+            "slipped_s": self.slipped_s, "paced_s": self._pace() - self._start_wall,
             "commands": b.commands,
             **b.guard.counters(),
             "zero_force": bool(self._safe_log.safe), "stamp": self.stamp,
@@ -215,6 +221,7 @@ class SimNode(Node):
         if self.base is None:
             start = 0.0 if self.publish_clock else now_s(self)
             self._start(start)
+            self._start_wall = wall
             self._next_wall = (wall if self.publish_clock else start) + self._wall_period
             return self._wall_period
         if wall >= self._next_wall:
@@ -224,7 +231,10 @@ class SimNode(Node):
                 # period is skipped (slower only as far as the machine forces it).
                 self._tick(1)
                 late = wall - self._next_wall > self._wall_period
-                self._next_wall = (wall if late else self._next_wall) + self._wall_period
+                if late:
+                    self.slipped_s += wall - self._next_wall
+                    self._next_wall = wall
+                self._next_wall += self._wall_period
                 return self._next_wall - pace()
             periods = 1 + int((wall - self._next_wall) / self._wall_period)
             # Catching up needs the controller in this thread: a standalone device, like a
