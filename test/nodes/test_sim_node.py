@@ -85,7 +85,7 @@ def test_the_clock_source_slips_only_when_late_and_says_by_how_much(ros_domain: 
         node = SimNode(session.context, "sim", clock=session.clock)
         session.add(node, node.wake)
         real = [100.0]
-        node._pace = lambda: real[0]  # noqa: SLF001 - the real-time clock it paces on
+        node._pace = lambda: real[0]  # the real-time clock it paces on
         period = 0.01 / 2.0
         assert node.wake() == pytest.approx(period)  # the start: stamp 0, nothing run yet
         for _ in range(10):  # on time: one period per tick
