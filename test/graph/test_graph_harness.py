@@ -20,8 +20,8 @@ from teleop_bringup.graph import (
 from teleop_bringup.processes import (
     OBSERVER_NICE,
     ManagedProcess,
-    observer_priority,
     restore_priority,
+    yield_to_graph,
 )
 from teleop_core.bag import bag_info
 from teleop_core.errors import ConfigError
@@ -219,9 +219,9 @@ def test_the_probe_yields_the_cpu_to_the_processes_it_starts(tmp_path: Path) -> 
     base = os.getpriority(os.PRIO_PROCESS, 0)
     code = "import os; print(os.getpriority(os.PRIO_PROCESS, 0))"
     try:
-        with observer_priority() as before:
-            assert before == base
-            assert os.getpriority(os.PRIO_PROCESS, 0) == min(19, base + OBSERVER_NICE)
+        before = yield_to_graph()
+        assert before == base
+        assert os.getpriority(os.PRIO_PROCESS, 0) == min(19, base + OBSERVER_NICE)
         proc = ManagedProcess("child", [sys.executable, "-c", code], dict(os.environ),
                               tmp_path, nice=2, base_nice=before)
         proc.start()

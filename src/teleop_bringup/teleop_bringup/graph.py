@@ -67,10 +67,10 @@ from teleop_bringup.processes import (
     default_domain_id,
     executable_path,
     graph_environment,
-    observer_priority,
     realtime_permitted,
     restore_priority,
     stop_processes,
+    yield_to_graph,
 )
 from teleop_core import topics
 
@@ -173,7 +173,7 @@ class Graph:
         self._session: Session | None = None
         self.base_nice: int | None = None
         """The niceness the graph's processes start from: the harness thread's before its
-        probe yielded the CPU to them (`teleop_bringup.processes.observer_priority`)."""
+        probe yielded the CPU to them (`teleop_bringup.processes.yield_to_graph`)."""
         self._node: Node | None = None
         self._parameter_clients: dict[str, Client] = {}
         self._parts: list[Path] = []
@@ -318,10 +318,10 @@ class Graph:
     def _start_probe(self) -> None:
         """The probe's session, created with the children's discovery range and profile."""
         keys = ("ROS_AUTOMATIC_DISCOVERY_RANGE", PROFILE_VARIABLE)
-        with observer_priority() as self.base_nice:
-            self._session = Session(PROBE_NAME, domain_id=self.domain_id,
-                                    environment={k: self.env[k] for k in keys if k in self.env},
-                                    stop=self.stop_requested)
+        self.base_nice = yield_to_graph()
+        self._session = Session(PROBE_NAME, domain_id=self.domain_id,
+                                environment={k: self.env[k] for k in keys if k in self.env},
+                                stop=self.stop_requested)
         self._node = rclpy.create_node(
             PROBE_NAME, context=self._session.context,
             parameter_overrides=[Parameter("use_sim_time", value=self.config.time == "sim")],

@@ -18,8 +18,8 @@ import signal
 import subprocess
 import sys
 import time
-from collections.abc import Callable, Iterator, Mapping, Sequence
-from contextlib import contextmanager, suppress
+from collections.abc import Callable, Mapping, Sequence
+from contextlib import suppress
 from pathlib import Path
 
 from teleop_core.errors import ConfigError, TeleopError
@@ -52,24 +52,23 @@ def realtime_permitted(priority: int) -> bool:
 OBSERVER_NICE = 10
 """Niceness the harness gives its own probe (its thread and the middleware threads it starts)
 over the graph: an observer yields the CPU to the control loops it watches, so that on two
-busy cores its 1 kHz subscriptions delay no control period (`observer_priority`)."""
+busy cores its 1 kHz subscriptions delay no control period (`yield_to_graph`)."""
 
 
-@contextmanager
-def observer_priority() -> Iterator[int]:
-    """Run the block (the probe's start: its DDS threads inherit it) at `OBSERVER_NICE` more
-    than this thread's niceness, and keep it so; yields the niceness the graph's processes
-    start from (the thread's before). Nice is per thread on Linux: the rest of the harness
-    process keeps its own, and children started from this thread go back to the one yielded
-    where the user may lower it again (root, or RLIMIT_NICE); elsewhere they run at the
-    observer's, which still leaves the processes equal among themselves."""
+def yield_to_graph() -> int:
+    """Make this thread `OBSERVER_NICE` nicer (call it before the probe's session: the DDS
+    threads that session starts inherit it); returns the niceness it had, the one the graph's
+    processes start from. Nice is per thread on Linux: the rest of the harness process keeps
+    its own, and a child started from this thread goes back to the returned niceness where
+    the user may lower it again (root, or RLIMIT_NICE); elsewhere the children run at the
+    observer's, which still leaves them equal among themselves."""
     base = os.getpriority(os.PRIO_PROCESS, 0)
     os.setpriority(os.PRIO_PROCESS, 0, min(19, base + OBSERVER_NICE))
-    yield base
+    return base
 
 
 def restore_priority(nice: int) -> None:
-    """Set this thread's niceness back to `nice` where permitted (see `observer_priority`)."""
+    """Set this thread's niceness back to `nice` where permitted (see `yield_to_graph`)."""
     with suppress(PermissionError):
         os.setpriority(os.PRIO_PROCESS, 0, nice)
 
