@@ -37,6 +37,7 @@ from pathlib import Path
 from typing import Any
 
 from teleop_bringup.graph import Graph, load_config, watch
+from teleop_bringup.host import HostMeter
 from teleop_bringup.processes import realtime_permitted
 from teleop_core.bag import iter_raw
 from teleop_core.wire import decode_joint_state
@@ -63,13 +64,6 @@ STREAMS = {
 def _cpu_seconds(pid: int) -> float:
     fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
-
-
-def _machine_ticks() -> tuple[int, int]:
-    """(all, steal) CPU ticks of the machine so far (/proc/stat): a virtual machine's host
-    takes "steal" time from it when its own CPUs are oversubscribed."""
-    fields = [int(v) for v in Path("/proc/stat").read_text().split("\n", 1)[0].split()[1:]]
-    return sum(fields[:8]), fields[7]
 
 
 def _self_cpu() -> float:
@@ -111,11 +105,11 @@ def measure(layout: str, fifo: bool, seconds: float, domain_id: int) -> dict[str
         pids = {name: p.pid for name, p in g.processes.items() if p.pid is not None}
         cpu0 = {name: _cpu_seconds(pid) for name, pid in pids.items()}
         self0 = _self_cpu()
-        ticks0 = _machine_ticks()
+        host = HostMeter()
         t0 = time.monotonic()
         g.run(seconds)
         wall = time.monotonic() - t0
-        ticks1 = _machine_ticks()
+        load = host.read()
         cpu = {name: 100.0 * (_cpu_seconds(pid) - cpu0[name]) / wall
                for name, pid in pids.items()}
         cpu["harness"] = 100.0 * (_self_cpu() - self0) / wall
@@ -124,8 +118,7 @@ def measure(layout: str, fifo: bool, seconds: float, domain_id: int) -> dict[str
         g.run(0.5)
     out: dict[str, Any] = {"layout": layout, "realtime": realtime_used, "seconds": wall,
                            "cpu_percent": cpu, "cpu_total_percent": sum(cpu.values()),
-                           "steal_percent": 200.0 * (ticks1[1] - ticks0[1])
-                           / max(1, ticks1[0] - ticks0[0])}
+                           "steal_percent": load.steal_percent if load else math.nan}
     a, b = start, end
     consumed = {
         "/master/controller": _d(a, b, "/master/controller", "steps")

@@ -7,6 +7,7 @@ import os
 from collections.abc import Generator, Iterator
 
 import pytest
+from teleop_bringup.host import HostMeter
 
 _DOMAINS = itertools.cycle(range(100 + (os.getpid() % 12) * 10, 110 + (os.getpid() % 12) * 10))
 """Ten ROS domain ids for this pytest run, chosen from its pid: two runs on one machine (a
@@ -49,38 +50,24 @@ def ros_domain_module() -> Iterator[int]:
         _HELD.discard(domain)
 
 
-def _cpu_ticks() -> tuple[int, int, int] | None:
-    """(steal, idle incl. iowait, total) ticks of the machine since boot (/proc/stat)."""
-    try:
-        with open("/proc/stat", encoding="ascii") as f:
-            fields = [int(x) for x in f.readline().split()[1:9]]
-    except (OSError, ValueError):
-        return None
-    return fields[7], fields[3] + fields[4], sum(fields)
+
+HOST_LOAD = pytest.StashKey[str]()
+"""What `pytest_runtest_call` measured for a live test."""
 
 
 @pytest.hookimpl(wrapper=True)
 def pytest_runtest_call(item: pytest.Item) -> Generator[None, None, None]:
     """Measure what the machine did while a live (`ros`) test ran: its report carries the
-    host's steal and the busy CPU, in % of all cores (a section shown with a failure)."""
+    host's steal and the busy CPU (`teleop_bringup.host`; a section shown with a failure)."""
     if item.get_closest_marker("ros") is None:
         return (yield)
-    start = _cpu_ticks()
+    meter = HostMeter()
     try:
         return (yield)
     finally:
-        end = _cpu_ticks()
-        if start is not None and end is not None and end[2] > start[2]:
-            total = end[2] - start[2]
-            steal = (end[0] - start[0]) / total
-            busy = 1.0 - steal - (end[1] - start[1]) / total
-            cores = os.cpu_count() or 1
-            item.stash[HOST_LOAD] = (f"host steal {100 * cores * steal:.0f} %, busy "
-                                     f"{100 * cores * busy:.0f} % of {100 * cores} %")
-
-
-HOST_LOAD = pytest.StashKey[str]()
-"""What `pytest_runtest_call` measured for a live test."""
+        load = meter.read()
+        if load is not None:
+            item.stash[HOST_LOAD] = str(load)
 
 
 @pytest.hookimpl(wrapper=True)

@@ -5,7 +5,11 @@ sponge, 1 kHz) for `--duration` seconds of scenario time, records a rosbag2 MCAP
 topics, then computes the metrics of `teleop experiment` from the recorded topics (the same
 definitions: `experiment.metrics.compute_metrics` on signals rebuilt from the bag) and draws
 the same figure. The offline closed loop of the same scenario runs next to it, so the two
-columns show whether live and offline behave alike.
+columns show whether live and offline behave alike, and the exit status says it: 0 when the
+live run meets `BAR` (tracking and known-contact transparency within 1.5× and 2× of offline,
+≥ 99.5 % of the periods recorded), 5 when it misses it, 3 when a recorded stream has a hole
+the metrics cannot bridge, 1 when a node failed. It also prints what the host took from the
+machine meanwhile (`teleop_bringup.host`).
 """
 
 from __future__ import annotations
@@ -48,6 +52,13 @@ TAIL_S = 0.5
 EXIT_NODE_FAILED = 1
 EXIT_INCOMPLETE = 3
 """Status when the recording has a hole its metrics cannot bridge."""
+EXIT_OFF_BAR = 5
+"""Status when the live run, fully recorded, misses the bar against the offline run."""
+BAR = {"position_rmse_m": 1.5, "force_transparency_rmse_known_n": 2.0}
+"""The bar of a live run against the offline run of the same scenario: at most this many
+times its tracking RMSE and its transparency on the known contacts (issue #11)."""
+MIN_RECORDED_FRACTION = 0.995
+"""And at least this fraction of every stream's device periods in the bag."""
 MAX_RECORDING_GAP_S = 0.05
 """Longest stretch of scenario time a recorded stream may lack samples (s). The live signals
 are interpolated linearly between recorded samples; across 50 ms (the links' stale timeout)
@@ -196,7 +207,7 @@ def _from_bag(bag: Path) -> tuple[dict[str, list[JointSample]],
 
 
 def run(args: argparse.Namespace) -> int:
-    """Run the live graph, then measure it; status 1 when a node failed."""
+    """Run the live graph, then measure it; the exit status of the module doc."""
     import time
 
     from teleop_core.errors import ConfigError
@@ -213,6 +224,7 @@ def run(args: argparse.Namespace) -> int:
         observe,
         watch,
     )
+    from teleop_bringup.host import HostMeter
 
     if not (math.isfinite(args.duration) and 1.0 <= args.duration <= 600.0):
         raise ConfigError(f"--duration {args.duration:g}: must be in [1, 600] s")
@@ -240,10 +252,12 @@ def run(args: argparse.Namespace) -> int:
             print(f"teleop demo: connected in {took:.1f} s; running {args.duration:g} s",
                   flush=True)
             start = time.monotonic()
+            host = HostMeter()
             end = epoch + args.duration + TAIL_S
             graph.spin_until(lambda: graph.now() >= end, args.duration + 30.0,
                              "the end of the scenario")
             wall = time.monotonic() - start
+            load = host.read()
     except NodeFailedError as exc:
         print(f"teleop demo: node failed: {exc}", file=sys.stderr)
         print(f"teleop demo: logs in {graph.run_dir}", file=sys.stderr)
@@ -262,6 +276,9 @@ def run(args: argparse.Namespace) -> int:
     metrics["recorded_fraction"] = min(coverage.values())
     gaps = recording_gaps(joint, wrench, epoch, setup)
     metrics["recording_max_gap_s"] = max(gaps.values())
+    if load is not None:
+        metrics["host_steal_percent"] = load.steal_percent
+        metrics["host_busy_percent"] = load.busy_percent
     offline = compute_metrics(run_offline(build_teleoperation(SCENARIO, values)))
     written = export.write_outputs(rec, metrics, args.out, bag_rate_hz=None,
                                    figures=not args.no_figures)
@@ -279,6 +296,9 @@ def run(args: argparse.Namespace) -> int:
                       f"p99 {float(s['delay_error_p99_s']) * 1e3:.2f} ms, lost {s['lost']}")
         for path in [*written, args.out / "status.json", *([bag] if bag else [])]:
             print(f"  wrote {path}")
+    if load is not None:
+        print(f"teleop demo: while it ran: {load} (a virtual machine's host takes "
+              "\"steal\" time when its own CPUs are busy: docs/nodes.md)", file=sys.stderr)
     if metrics["recording_max_gap_s"] > MAX_RECORDING_GAP_S:
         worst = max(gaps, key=gaps.__getitem__)
         print(f"teleop demo: {worst} has no sample for {gaps[worst] * 1e3:.0f} ms of the "
@@ -286,7 +306,33 @@ def run(args: argparse.Namespace) -> int:
               "cannot bridge that (the recorder or the graph stalled on a busy machine; see "
               "docs/nodes.md)", file=sys.stderr)
         return EXIT_INCOMPLETE
+    missed = off_bar(metrics, offline)
+    if missed:
+        print("teleop demo: the live run misses the bar against the offline run: "
+              + "; ".join(missed), file=sys.stderr)
+        return EXIT_OFF_BAR
+    print("teleop demo: the live run meets the bar against the offline run "
+          f"({_bar_text()})", file=sys.stderr)
     return 0
+
+
+def off_bar(live: Mapping[str, Any], offline: Mapping[str, Any]) -> list[str]:
+    """What the live metrics miss of `BAR` and `MIN_RECORDED_FRACTION` (empty: met)."""
+    missed = []
+    for key, factor in BAR.items():
+        ratio = float(live[key]) / float(offline[key])
+        if not ratio <= factor:  # NaN misses too
+            missed.append(f"{key} {float(live[key]):.4g} is {ratio:.2f}x offline "
+                          f"{float(offline[key]):.4g} (at most {factor:g}x)")
+    recorded = float(live["recorded_fraction"])
+    if not recorded >= MIN_RECORDED_FRACTION:
+        missed.append(f"recorded_fraction {recorded:.4f} (at least {MIN_RECORDED_FRACTION:g})")
+    return missed
+
+
+def _bar_text() -> str:
+    return ", ".join([*(f"{k} <= {f:g}x" for k, f in BAR.items()),
+                      f"recorded_fraction >= {MIN_RECORDED_FRACTION:g}"])
 
 
 def _stamps(joint: Mapping[str, Sequence[JointSample]],
