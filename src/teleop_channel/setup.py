@@ -23,7 +23,7 @@ setup(
     ),
     license="Apache-2.0",
     entry_points={
-        "console_scripts": ["teleop_channel_node = teleop_channel.node:main"],
+        "console_scripts": ["teleop_channel_node = teleop_channel.__main__:main"],
         "teleop.components": ["teleop_channel_node = teleop_channel.node:component"],
     },
 )

@@ -23,7 +23,7 @@ setup(
     ),
     license="Apache-2.0",
     entry_points={
-        "console_scripts": ["teleop_estimator_node = teleop_estimator.node:main"],
+        "console_scripts": ["teleop_estimator_node = teleop_estimator.__main__:main"],
         "teleop.components": ["teleop_estimator_node = teleop_estimator.node:component"],
     },
 )

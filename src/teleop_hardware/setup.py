@@ -24,7 +24,7 @@ setup(
     license="Apache-2.0",
     entry_points={
         "console_scripts": [
-            "teleop_hardware_node = teleop_hardware.node:main",
+            "teleop_hardware_node = teleop_hardware.__main__:main",
             "teleop_emulated_drive = teleop_hardware.emulated_drive:main",
         ],
         "teleop.components": ["teleop_hardware_node = teleop_hardware.node:component"],

@@ -23,7 +23,7 @@ setup(
     ),
     license="Apache-2.0",
     entry_points={
-        "console_scripts": ["teleop_master_node = teleop_master.node:main"],
+        "console_scripts": ["teleop_master_node = teleop_master.__main__:main"],
         "teleop.components": ["teleop_master_node = teleop_master.node:component"],
     },
 )

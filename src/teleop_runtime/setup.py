@@ -22,5 +22,5 @@ setup(
         "parameter declarations, diagnostics, QoS of the topic contract."
     ),
     license="Apache-2.0",
-    entry_points={"console_scripts": ["teleop_container = teleop_runtime.container:main"]},
+    entry_points={"console_scripts": ["teleop_container = teleop_runtime.__main__:main"]},
 )

@@ -23,7 +23,7 @@ setup(
     ),
     license="Apache-2.0",
     entry_points={
-        "console_scripts": ["teleop_sim_node = teleop_sim.node:main"],
+        "console_scripts": ["teleop_sim_node = teleop_sim.__main__:main"],
         "teleop.components": ["teleop_sim_node = teleop_sim.node:component"],
     },
 )

@@ -23,7 +23,7 @@ setup(
     ),
     license="Apache-2.0",
     entry_points={
-        "console_scripts": ["teleop_slave_node = teleop_slave.node:main"],
+        "console_scripts": ["teleop_slave_node = teleop_slave.__main__:main"],
         "teleop.components": ["teleop_slave_node = teleop_slave.node:component"],
     },
 )

@@ -53,6 +53,7 @@ from rclpy.utilities import try_shutdown
 from teleop_core.errors import StopRequested, TeleopError
 
 from teleop_runtime.clock import SimulatedClock
+from teleop_runtime.launch import STARTUP_STOP
 
 if TYPE_CHECKING:
     from teleop_runtime.recording import ProcessRecorder
@@ -259,8 +260,12 @@ def run(program: str, build: Build, argv: Sequence[str] | None = None) -> int:
     faulthandler.enable()  # a crash in the middleware prints the Python stacks too
     faulthandler.register(STACK_DUMP_SIGNAL, all_threads=True)
     # The spin loop sees the flag within IDLE_TIMEOUT_S, then `close` bounds the teardown;
-    # should the loop itself be stuck, the signal's own bound ends the process.
-    stop = stop_on_signals(bound_s=HANG_LIMIT_S + TEARDOWN_LIMIT_S)
+    # should the loop itself be stuck, the signal's own bound ends the process. A stop asked
+    # for while the console script was still importing (`teleop_runtime.launch`) is the same
+    # flag: seen here, or at the first spin.
+    stop = stop_on_signals(STARTUP_STOP, bound_s=HANG_LIMIT_S + TEARDOWN_LIMIT_S)
+    if stop.is_set():
+        return 0
     session = Session(program, list(argv) if argv is not None else sys.argv, stop=stop)
     try:
         try:

@@ -224,18 +224,16 @@ class SimNode(Node):
             self._start_wall = wall
             self._next_wall = (wall if self.publish_clock else start) + self._wall_period
             return self._wall_period
-        if wall >= self._next_wall:
-            if self.publish_clock:
-                # Simulated time is this node's to give: a late tick runs one period and the
-                # schedule slips, so the clock never runs faster than `time_scale` and no
-                # period is skipped (slower only as far as the machine forces it).
-                self._tick(1)
-                late = wall - self._next_wall > self._wall_period
-                if late:
-                    self.slipped_s += wall - self._next_wall
-                    self._next_wall = wall
-                self._next_wall += self._wall_period
-                return self._next_wall - pace()
+        if wall >= self._next_wall and self.publish_clock:
+            # Simulated time is this node's to give: a late tick runs one period and the
+            # schedule slips, so the clock never runs faster than `time_scale` and no period is
+            # skipped (slower only as far as the machine forces it, by `slipped_s`).
+            self._tick(1)
+            if wall - self._next_wall > self._wall_period:
+                self.slipped_s += wall - self._next_wall
+                self._next_wall = wall
+            self._next_wall += self._wall_period
+        elif wall >= self._next_wall:
             periods = 1 + int((wall - self._next_wall) / self._wall_period)
             # Catching up needs the controller in this thread: a standalone device, like a
             # drive on its bus, runs on and its controller takes what it gets.
