@@ -17,12 +17,6 @@ from teleop_bringup.graph import (
     load_config,
     watch,
 )
-from teleop_bringup.processes import (
-    OBSERVER_NICE,
-    ManagedProcess,
-    restore_priority,
-    yield_to_graph,
-)
 from teleop_core.bag import bag_info
 from teleop_core.errors import ConfigError
 
@@ -212,27 +206,3 @@ def test_overrides_file_is_written_once_not_at_every_spawn(
     assert path.stat().st_ino != first.st_ino
     assert "0.03" in path.read_text(encoding="utf-8")
 
-
-def test_the_probe_yields_the_cpu_to_the_processes_it_starts(tmp_path: Path) -> None:
-    """The harness thread (and the probe threads it starts) runs OBSERVER_NICE nicer than
-    the graph; a process it starts gets the niceness it had before, plus its own `nice`."""
-    base = os.getpriority(os.PRIO_PROCESS, 0)
-    code = "import os; print(os.getpriority(os.PRIO_PROCESS, 0))"
-    try:
-        before = yield_to_graph()
-        assert before == base
-        assert os.getpriority(os.PRIO_PROCESS, 0) == min(19, base + OBSERVER_NICE)
-        proc = ManagedProcess("child", [sys.executable, "-c", code], dict(os.environ),
-                              tmp_path, nice=2, base_nice=before)
-        proc.start()
-        assert proc.popen is not None
-        assert proc.popen.wait(timeout=30) == 0
-        # Lowering the niceness again takes root (or RLIMIT_NICE): without, the child keeps
-        # the observer's and adds its own.
-        lowered = os.geteuid() == 0
-        start = base if lowered else min(19, base + OBSERVER_NICE)
-        assert int((tmp_path / "child.stdout").read_text()) == min(19, start + 2)
-    finally:
-        restore_priority(base)
-    if lowered:
-        assert os.getpriority(os.PRIO_PROCESS, 0) == base

@@ -120,7 +120,6 @@ def replay(run_dir: Path, params: dict[str, object], last_stamp: float, domain_i
                                        EVENT_QOS)
             probe = g.node.create_subscription(JointState, topics.SLAVE_STATE, lambda _: None,
                                                CONTROL_QOS, raw=True)
-            player.base_nice = g.base_nice  # a source, not an observer: as the graph
             player.start()
 
             def matched() -> bool:

@@ -68,9 +68,7 @@ from teleop_bringup.processes import (
     executable_path,
     graph_environment,
     realtime_permitted,
-    restore_priority,
     stop_processes,
-    yield_to_graph,
 )
 from teleop_core import topics
 
@@ -171,9 +169,6 @@ class Graph:
         self.epoch: float | None = None
         self.result = GraphResult()
         self._session: Session | None = None
-        self.base_nice: int | None = None
-        """The niceness the graph's processes start from: the harness thread's before its
-        probe yielded the CPU to them (`teleop_bringup.processes.yield_to_graph`)."""
         self._node: Node | None = None
         self._parameter_clients: dict[str, Client] = {}
         self._parts: list[Path] = []
@@ -241,7 +236,7 @@ class Graph:
             env = {**env, RECORD_VARIABLE: str(part)}
             self._parts.append(part)
         proc = ManagedProcess(spec.name, self.argv(spec), env, self.run_dir,
-                              spec.nice, spec.priority if self.realtime else 0, self.base_nice)
+                              spec.nice, spec.priority if self.realtime else 0)
         proc.start()
         self.processes[spec.name] = proc
         return proc
@@ -261,7 +256,7 @@ class Graph:
     def _start_recorder(self, out: Path) -> None:
         argv = record_command(out, self.record_topics, domain_id=self.domain_id,
                               use_sim_time=self.config.time == "sim")
-        proc = ManagedProcess("recorder", argv, self.env, self.run_dir, base_nice=self.base_nice)
+        proc = ManagedProcess("recorder", argv, self.env, self.run_dir)
         proc.start()
         self.processes["recorder"] = proc
 
@@ -318,7 +313,6 @@ class Graph:
     def _start_probe(self) -> None:
         """The probe's session, created with the children's discovery range and profile."""
         keys = ("ROS_AUTOMATIC_DISCOVERY_RANGE", PROFILE_VARIABLE)
-        self.base_nice = yield_to_graph()
         self._session = Session(PROBE_NAME, domain_id=self.domain_id,
                                 environment={k: self.env[k] for k in keys if k in self.env},
                                 stop=self.stop_requested)
@@ -334,8 +328,6 @@ class Graph:
                 destroy_inputs(self._node)  # `observe`'s polled topics
             self._session.close()
             self._session = None
-            if self.base_nice is not None:
-                restore_priority(self.base_nice)
             self._node = None
 
     @property

@@ -19,7 +19,6 @@ import subprocess
 import sys
 import time
 from collections.abc import Callable, Mapping, Sequence
-from contextlib import suppress
 from pathlib import Path
 
 from teleop_core.errors import ConfigError, TeleopError
@@ -49,42 +48,14 @@ def realtime_permitted(priority: int) -> bool:
     return os.geteuid() == 0 or soft == resource.RLIM_INFINITY or soft >= priority
 
 
-OBSERVER_NICE = 10
-"""Niceness the harness gives its own probe (its thread and the middleware threads it starts)
-over the graph: an observer yields the CPU to the control loops it watches, so that on two
-busy cores its 1 kHz subscriptions delay no control period (`yield_to_graph`)."""
-
-
-def yield_to_graph() -> int:
-    """Make this thread `OBSERVER_NICE` nicer (call it before the probe's session: the DDS
-    threads that session starts inherit it); returns the niceness it had, the one the graph's
-    processes start from. Nice is per thread on Linux: the rest of the harness process keeps
-    its own, and a child started from this thread goes back to the returned niceness where
-    the user may lower it again (root, or RLIMIT_NICE); elsewhere the children run at the
-    observer's, which still leaves them equal among themselves."""
-    base = os.getpriority(os.PRIO_PROCESS, 0)
-    os.setpriority(os.PRIO_PROCESS, 0, min(19, base + OBSERVER_NICE))
-    return base
-
-
-def restore_priority(nice: int) -> None:
-    """Set this thread's niceness back to `nice` where permitted (see `yield_to_graph`)."""
-    with suppress(PermissionError):
-        os.setpriority(os.PRIO_PROCESS, 0, nice)
-
-
-def _child_setup(nice: int | None, added: int, priority: int) -> Callable[[], None]:
-    """What runs in the child before exec: its niceness set to `nice` (None: as inherited;
-    ignored where the user may not lower it) plus `added`, or SCHED_FIFO at `priority`; and
-    SIGKILL when the harness dies, whatever way it dies."""
+def _child_setup(nice: int, priority: int) -> Callable[[], None]:
+    """What runs in the child before exec: lower its priority by `nice` or put it under
+    SCHED_FIFO at `priority`, and get SIGKILL when the harness dies, whatever way it dies."""
     param = os.sched_param(priority)
 
     def setup() -> None:
-        if nice is not None:
-            with suppress(PermissionError):
-                os.setpriority(os.PRIO_PROCESS, 0, nice)
-        if added:
-            os.nice(added)
+        if nice:
+            os.nice(nice)
         if priority:
             os.sched_setscheduler(0, os.SCHED_FIFO, param)
         _prctl(_PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
@@ -108,12 +79,10 @@ class ManagedProcess:
 
     def __init__(
         self, name: str, argv: Sequence[str], env: Mapping[str, str], logs: Path,
-        nice: int = 0, priority: int = 0, base_nice: int | None = None,
+        nice: int = 0, priority: int = 0,
     ) -> None:
-        """`nice` is added to `base_nice` (None: the harness thread's own niceness)."""
         self.name = name
         self.nice = nice
-        self.base_nice = base_nice
         self.priority = priority
         self.argv = list(argv)
         self.env = dict(env)
@@ -125,12 +94,11 @@ class ManagedProcess:
 
     def start(self) -> None:
         """Spawn the process in its own session (it dies with the harness)."""
-        setup = _child_setup(self.base_nice, self.nice, self.priority)
         with self.stdout_path.open("ab") as out, self.stderr_path.open("ab") as err:
             self.popen = subprocess.Popen(
                 self.argv, env=self.env, stdout=out, stderr=err, stdin=subprocess.DEVNULL,
                 # Only nice, sched_setscheduler and prctl run in the child before exec (no locks).
-                start_new_session=True, preexec_fn=setup,  # noqa: PLW1509
+                start_new_session=True, preexec_fn=_child_setup(self.nice, self.priority),  # noqa: PLW1509
             )
         self.stopping = False
         self.escalated = ""
