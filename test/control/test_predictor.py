@@ -25,8 +25,10 @@ travel and speed, whose samples the controllers' guards would drop."""
 
 
 def _run(delay_c: float, delay_m: float, seconds: float, q_s0: float,
-         predictor: bool = True, push: float = 0.0) -> dict[str, np.ndarray]:
-    """Nominal slave plant; `push` (N) is an unmodelled force on the slave during 1.0-1.1 s."""
+         predictor: bool = True, push: float = 0.0,
+         lost: tuple[float, float] = (math.inf, math.inf)) -> dict[str, np.ndarray]:
+    """Nominal slave plant; `push` (N) is an unmodelled force on the slave during 1.0-1.1 s;
+    the slave states sent during `lost` (s) never arrive."""
     gains = MotionGains()
     master = MasterController(MasterConfig(
         dt=DT, observers=FRICTIONLESS, mode=ControlMode.MOTION, predictor=predictor,
@@ -40,7 +42,8 @@ def _run(delay_c: float, delay_m: float, seconds: float, q_s0: float,
     q_s, v_s = q_s0, 0.0
     applied = 0.0  # what the slave plant applied over the last period (its device/state effort)
     n = int(seconds / DT)
-    log = {k: np.full(n, math.nan) for k in ("t", "q_m", "q_s", "q_hat")}
+    log = {k: np.full(n, math.nan) for k in ("t", "q_m", "q_s", "q_hat", "safe", "starts")}
+    starts = 0
     for k in range(n):
         t = k * DT
         q_m = 0.005 * (1 - math.cos(2 * math.pi * 0.5 * t))
@@ -49,13 +52,17 @@ def _run(delay_c: float, delay_m: float, seconds: float, q_s0: float,
             slave.on_command(c, t)
         for s in bwd.pop_due(t):
             master.on_slave_state(s, t)
+        started = master.predictor is not None and master.predictor.started
         m_out = master.step(JointSample(t, q_m, v_m, 0.0))
         s_out = slave.step(JointSample(t, q_s, v_s, applied))
         assert m_out is not None
         assert s_out is not None
+        starts += master.predictor is not None and master.predictor.started and not started
+        log["safe"][k], log["starts"][k] = m_out.safe, starts
         if m_out.slave_command is not None:
             fwd.push(m_out.slave_command, t)
-        bwd.push(s_out.state, t)
+        if not lost[0] <= t < lost[1]:
+            bwd.push(s_out.state, t)
         log["t"][k], log["q_m"][k], log["q_s"][k] = t, q_m, q_s
         log["q_hat"][k] = m_out.slave_position
         external = push if 1.0 <= t < 1.1 else 0.0
@@ -93,6 +100,33 @@ def test_tracking_under_delay_needs_the_predictor() -> None:
 
     assert rms(with_predictor) < 0.02 * 0.005
     assert not np.isfinite(rms(without)) or rms(without) > 5 * rms(with_predictor)
+
+
+def test_a_brief_safe_episode_is_carried_through_a_long_one_restarts() -> None:
+    """Slave states lost for 50 ms: the master's link goes stale, it sends no command for the
+    ~15 ms it is safe, the slave holds the last one, and so does the predictor over those
+    periods — no restart, the prediction stays on the slave. Lost for 200 ms: safe for longer
+    than the slave's watchdog, the predictor restarts from the delayed state, once."""
+    d = 0.3
+    shift = round(d / DT)
+    for lost_s, restarts in ((0.05, 0), (0.2, 1)):
+        log = _run(d, d, 4.0, q_s0=0.0, lost=(2.0, 2.0 + lost_s))
+        t = log["t"]
+        assert log["safe"][(t > 2.0 + d) & (t < 2.0 + d + lost_s)].any()
+        assert log["starts"][-1] - log["starts"][t < 2.0][-1] == restarts
+        # The prediction against the slave it predicts (one forward delay later), after the
+        # link is back: millimetres off after a restart; carried through, on it from the
+        # second period (the first still shows the model before the held periods: the
+        # slave's travel over them, ~0.2 mm here).
+        error = np.abs(log["q_hat"][:-shift] - log["q_s"][shift:])
+        back = 2.0 + d + lost_s
+        first = (t[:-shift] > back) & (t[:-shift] < back + 0.1)
+        later = (t[:-shift] > back + 0.01) & (t[:-shift] < back + 0.1)
+        if restarts:
+            assert np.nanmax(error[later]) > 1e-3
+        else:
+            assert np.nanmax(error[first]) < 5e-4
+            assert np.nanmax(error[later]) < 1e-9
 
 
 def test_skipped_master_periods_hold_the_last_command_in_the_model() -> None:

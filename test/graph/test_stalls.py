@@ -1,11 +1,13 @@
 """Site stalls shorter than the stale timeout are survived (docs/nodes.md, "Stalls").
 
 A process of the default graph is frozen (SIGSTOP) for part of the links' stale timeout and
-let go (SIGCONT): the master site, the slave site, the channel. The master's link watchdog
-must not fire, so the master never visits its safe state and the observer-predictor is never
-restarted from the delayed slave state (that restart is the 10 mm jump a stall used to leave
-in the figure). A freeze longer than the stale timeout does put the sites in their safe state, and
-they come back by themselves, the predictor restarted once per return.
+let go (SIGCONT): the master site, the slave site, the channel. The observer-predictor must
+never be restarted from the delayed slave state (that restart is the 10 mm jump a stall used
+to leave in the figure): the master's watchdog stays quiet, or — when the freeze and the
+host's own scheduling gaps together outlast it — the master is safe for less than the stale
+timeout and carries the predictor through (`MasterController.step`). A freeze longer than
+the stale timeout does put the sites in their safe state, and they come back by themselves,
+the predictor restarted once per return.
 """
 
 from __future__ import annotations
@@ -79,11 +81,12 @@ def test_short_stalls_leave_the_predictor_alone_long_ones_are_safe(
             g.run(SPACING_S)
         g.run(1.2)
         after_short = _counters(status)
-        # The predictor never restarted, the master never left its law. (The slave may hold
-        # for a moment when a freeze plus the catching-up afterwards outlasts its watchdog on
-        # a busy machine: reported, not asserted.)
-        assert after_short[:2] == before[:2], (before, after_short, "frozen (ms)", frozen)
-        print(f"slave safe transitions during the short stalls: {after_short[2] - before[2]}")
+        # The predictor never restarted. (A site may be safe for a moment when a freeze plus
+        # the host's own gaps outlast its watchdog on a busy machine: reported, not asserted;
+        # the master carries the predictor through such a moment.)
+        assert after_short[1] == before[1], (before, after_short, "frozen (ms)", frozen)
+        print(f"safe transitions during the short stalls: master {after_short[0] - before[0]}, "
+              f"slave {after_short[2] - before[2]}")
 
         _freeze(g, "channel", LONG_S)
         g.spin_until(lambda: status["/master/controller"]["safe"] == "false"

@@ -142,6 +142,8 @@ class MasterController:
         )
         self.sample_periods = SamplePeriods(config.dt)
         self.dropped_environment = 0
+        self._withheld_since = _NAN
+        """Stamp of the first period of the current safe episode (no slave command sent)."""
 
     def on_slave_state(self, sample: JointSample, now: float) -> bool:
         """A (delayed) slave state arrived at local time `now`; False when dropped."""
@@ -186,10 +188,18 @@ class MasterController:
         remote = link.last
         predictor = self.predictor
         if remote is None or not link.fresh(now) or device_guard.faulted:
-            if predictor is not None:
+            # No slave command goes out. The slave holds the last one until its own watchdog
+            # (the same stale timeout) switches it to its hold, and the predictor models that
+            # hold over the skipped periods (`ObserverPredictor.advance`): a safe episode
+            # shorter than the timeout is carried through, a longer one restarts the
+            # predictor from the delayed slave state when the link is back.
+            if self._withheld_since != self._withheld_since:  # NaN: the episode begins
+                self._withheld_since = now
+            elif predictor is not None and now - self._withheld_since > link.timeout_s:
                 predictor.started = False
             u = acceleration.hold_zero(v_m)
             return _new(MasterOutput, (u, state, None, _NAN, _NAN, 0.0, True))
+        self._withheld_since = _NAN
 
         if predictor is not None:
             if not predictor.started:
