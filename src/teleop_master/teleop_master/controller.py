@@ -142,7 +142,7 @@ class MasterController:
         )
         self.sample_periods = SamplePeriods(config.dt)
         self.dropped_environment = 0
-        self._withheld_since = _NAN
+        self._withheld_since: float | None = None
         """Stamp of the first period of the current safe episode (no slave command sent)."""
 
     def on_slave_state(self, sample: JointSample, now: float) -> bool:
@@ -193,13 +193,13 @@ class MasterController:
             # hold over the skipped periods (`ObserverPredictor.advance`): a safe episode
             # shorter than the timeout is carried through, a longer one restarts the
             # predictor from the delayed slave state when the link is back.
-            if self._withheld_since != self._withheld_since:  # NaN: the episode begins
+            if self._withheld_since is None:  # the episode begins
                 self._withheld_since = now
             elif predictor is not None and now - self._withheld_since > link.timeout_s:
                 predictor.started = False
             u = acceleration.hold_zero(v_m)
             return _new(MasterOutput, (u, state, None, _NAN, _NAN, 0.0, True))
-        self._withheld_since = _NAN
+        self._withheld_since = None
 
         if predictor is not None:
             if not predictor.started:

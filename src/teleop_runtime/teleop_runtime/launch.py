@@ -9,7 +9,8 @@ calls `launch` from this module: it imports only the standard library, makes SIG
 SIGTERM set `STARTUP_STOP` before anything heavy is imported, and then runs the node module's
 `main`. `teleop_runtime.session.run` takes the same flag over, so a stop asked for during the
 start-up is seen at the first check and the process exits with status 0. (The interpreter's
-own start, before the console script runs, stays unguarded: some 50 ms.)
+own start, before the console script runs, stays unguarded: up to about 0.1 s here, the
+editable installs' import hooks included.)
 """
 
 from __future__ import annotations
