@@ -49,7 +49,10 @@ MASTER_HOST = ("master_sim", "master")
 OBSERVER_PRIORITY = 20
 """SCHED_FIFO priority of the observer where permitted (below the 1 kHz chain's 25-30)."""
 OBSERVER = '''\
-"""Records on the master host: slave state as received there, master state, /diagnostics."""
+"""Records on the master host: slave state as received there, master state, /diagnostics.
+The two 1 kHz streams are taken every few milliseconds from deep histories (no executor event
+per message: the probe takes a few percent of a core, not a fifth, and loses nothing when it
+is scheduled late); /diagnostics arrives through the executor."""
 import json
 import sys
 import time
@@ -58,21 +61,18 @@ import rclpy
 from rclpy.experimental.events_executor import EventsExecutor
 from diagnostic_msgs.msg import DiagnosticArray
 from sensor_msgs.msg import JointState
-from teleop_runtime.contract import CONTROL_QOS, EVENT_QOS
+from teleop_runtime.contract import EVENT_QOS, SAMPLE_QOS
 from teleop_runtime.diagnostics import DIAGNOSTICS_TOPIC
+from teleop_runtime.inputs import PolledInput
 from teleop_core.wire import decode_joint_state
 
 until, out = float(sys.argv[1]), sys.argv[2]
 rclpy.init()
 node = rclpy.create_node("teleop_netns_observer")
 data = {"slave": [], "master": [], "diagnostics": []}
-
-
-def joint(key):
-    def on(raw):
-        s = decode_joint_state(raw)
-        data[key].append([s.stamp, s.position, s.velocity, s.effort])
-    return on
+streams = {key: PolledInput(node, JointState, topic, SAMPLE_QOS, time.time)
+           for key, topic in (("slave", "/master/remote/slave_state"),
+                              ("master", "/master/state"))}
 
 
 def on_diagnostics(msg):
@@ -81,14 +81,15 @@ def on_diagnostics(msg):
         data["diagnostics"].append([now, s.name, {kv.key: kv.value for kv in s.values}])
 
 
-node.create_subscription(JointState, "/master/remote/slave_state", joint("slave"), CONTROL_QOS,
-                         raw=True)
-node.create_subscription(JointState, "/master/state", joint("master"), CONTROL_QOS, raw=True)
 node.create_subscription(DiagnosticArray, DIAGNOSTICS_TOPIC, on_diagnostics, EVENT_QOS)
 executor = EventsExecutor()
 executor.add_node(node)
 while time.time() < until:
-    executor.spin_once(timeout_sec=0.05)
+    executor.spin_once(timeout_sec=0.005)
+    for key, stream in streams.items():
+        for raw, _ in stream.take():
+            s = decode_joint_state(raw)
+            data[key].append([s.stamp, s.position, s.velocity, s.effort])
 with open(out, "w", encoding="utf-8") as f:
     json.dump(data, f)
 '''
@@ -200,6 +201,14 @@ def test_master_and_slave_sites_on_two_hosts(tmp_path: Path) -> None:
     assert np.isfinite(slave).all()
     assert slave[0, 0] < epoch + 0.5
     assert slave[-1, 0] > end - 0.5
+    # The master controller took them too: its own count between its first and last report
+    # in the window (the system's consumption, whatever share of the machine the observer got).
+    timed = [(t, values) for t, n, values in data["diagnostics"]
+             if n == "/master/controller" and epoch <= t <= end]
+    assert len(timed) >= 2, len(timed)
+    (t0, first), (t1, last) = timed[0], timed[-1]
+    taken = int(last["remote_received"]) - int(first["remote_received"])
+    assert taken > 0.5 * (t1 - t0) * 1000.0, (taken, t1 - t0)
     # It came over the veth: at least the slave state's JointState payloads (~100 B at 1 kHz).
     assert received > 100 * len(data["slave"]), received
     # Neither controller is in its safe state after start-up (their /diagnostics cross too):
@@ -222,7 +231,8 @@ def test_master_and_slave_sites_on_two_hosts(tmp_path: Path) -> None:
     reference = np.interp(moving[:, 0] - FORWARD_DELAY_S, master[:, 0], master[:, 1])
     travel = float(np.ptp(reference))
     error = float(np.sqrt(np.mean((moving[:, 1] - reference) ** 2)))
-    print(f"slave samples {len(slave)}, master-host veth received {received / 1e6:.2f} MB, "
+    print(f"slave samples {len(slave)} observed, {taken} taken by the master controller in "
+          f"{t1 - t0:.2f} s, master-host veth received {received / 1e6:.2f} MB, "
           f"master travel {travel * 1e3:.2f} mm, tracking rms {error * 1e3:.3f} mm")
     assert travel > 5e-3
     assert error < 0.1 * travel

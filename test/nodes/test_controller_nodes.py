@@ -136,6 +136,11 @@ def test_master_safe_until_slave_arrives_then_tracks_and_goes_safe_again(rig: Ri
     rig.send(remote, JointSample(back - 0.3, 0.001, 0.0, 0.0, back - 0.3))
     rig.send(device, JointSample(back, 0.001, 0.0, 0.0))
     rig.answered(topics.SLAVE_COMMAND, back)
+    c = rig.counters("/master/controller")
+    assert (c["safe"], int(c["safe_transitions"])) == ("false", 3)
+    # The safe episode lasted one control period (the stale sample above), well inside the
+    # stale timeout: the predictor was carried through it, not restarted.
+    assert (c["predictor_starts"], c["predictor_carried"]) == ("1", "1")
 
 
 def test_slave_holds_without_commands_and_echoes_when_commanded(rig: Rig) -> None:

@@ -78,6 +78,9 @@ class MasterNode(Node):
         self.environment_received = 0
         self.predictor_starts = 0
         """Times the observer-predictor (re)started from the delayed slave state."""
+        self.predictor_carried = 0
+        """Safe episodes the observer-predictor was carried through (shorter than the stale
+        timeout, `MasterController.step`): every episode either restarts it or is carried."""
         self.steps = 0
         self._command_pub = EvaluationOutlet(self, JointState, topics.MASTER_DEVICE_COMMAND,
                                              CONTROL_QOS)
@@ -114,6 +117,7 @@ class MasterNode(Node):
             "safe_reason": self.safe_log.reason,
             "stale_to_safe_s": self.stale_to_safe_s,
             "predictor_starts": self.predictor_starts,
+            "predictor_carried": self.predictor_carried,
             **c.device_guard.counters("device_"),
             "device_faulted": c.device_guard.faulted,
             **c.link.counters("remote_"),
@@ -183,6 +187,8 @@ class MasterNode(Node):
                 # From the last sample the link accepted to this safe command (the device
                 # applies it from its next period).
                 self.stale_to_safe_s = now - self.controller.link.last_arrival
+            elif started:  # back from a safe episode with the predictor still running
+                self.predictor_carried += 1
             self.safe_log.update(out.safe, "slave link stale: zero force, no slave command")
         return u
 
