@@ -2,9 +2,10 @@
 """Timing of the whole live graph, layouts side by side (a benchmark, not a test).
 
 Runs the default config at 1 kHz with every topic recorded (the composed recorder) in each
-layout — `composed` (three processes: master site, slave site, channel) and `per-node` (one
+layout — `composed` (two processes: the master site, the slave site with the channel),
+`channel-apart` (DESIGN §2's three: master site, slave site, channel) and `per-node` (one
 process per node) — under normal scheduling and, where permitted, SCHED_FIFO, alternating
-the layouts `--rounds` times so that machine noise hits both alike. For each run, from the
+the layouts `--rounds` times so that machine noise hits them alike. For each run, from the
 nodes' own /diagnostics (counters as differences over the measured window, timing
 percentiles over each node's last 4096 samples) and from the bag:
 
@@ -19,7 +20,8 @@ percentiles over each node's last 4096 samples) and from the bag:
   between two diagnostics reports of its publisher) and the bag's receive − publish time;
 - period jitter, added latency (remote age − emulated delay), channel delay error: p50/p99.
 
-Usage: ``python scripts/bench_graph.py [--seconds 20] [--rounds 1] [--layouts composed,per-node]
+Usage: ``python scripts/bench_graph.py [--seconds 20] [--rounds 1]
+[--layouts composed,channel-apart,per-node]
 [--scheduling normal,fifo] [--json]``. The table in docs/nodes.md comes from this script.
 """
 
@@ -37,6 +39,7 @@ from pathlib import Path
 from typing import Any
 
 from teleop_bringup.graph import Graph, load_config, watch
+from teleop_bringup.graph_config import Layout
 from teleop_bringup.host import HostMeter
 from teleop_bringup.processes import realtime_permitted
 from teleop_core.bag import iter_raw
@@ -89,10 +92,12 @@ def _channel_published(status: dict[str, dict[str, str]], topic: str) -> float:
 def measure(layout: str, fifo: bool, seconds: float, domain_id: int) -> dict[str, Any]:
     """Run the graph in `layout` and return the measured numbers."""
     config = load_config("default")
+    if layout == "channel-apart":
+        config = config.with_apart("/channel")
     bag = Path(tempfile.mkdtemp(prefix="teleop-bench-")) / "bag"
     marks: list[tuple[float, dict[str, dict[str, str]]]] = []
-    with Graph(config, domain_id=domain_id, realtime=fifo, layout=layout,  # type: ignore[arg-type]
-               record=bag) as g:
+    split: Layout = "per-node" if layout == "per-node" else "composed"
+    with Graph(config, domain_id=domain_id, realtime=fifo, layout=split, record=bag) as g:
         realtime_used = g.realtime
         g.wait_connected(60.0)
         status = watch(g)
@@ -212,7 +217,7 @@ def report(runs: list[dict[str, Any]]) -> str:
     for m in runs:
         worst = min(m["consumed"], key=m["consumed"].__getitem__)
         worst_rec = min(m["recorded"], key=m["recorded"].__getitem__)
-        lines.append(f"  {m['layout']:9s} {'fifo' if m['realtime'] else 'normal':6s}: least "
+        lines.append(f"  {m['layout']:13s} {'fifo' if m['realtime'] else 'normal':6s}: least "
                      f"consumed {worst} {100 * m['consumed'][worst]:.2f} %, least recorded "
                      f"{worst_rec} {100 * m['recorded'][worst_rec]:.2f} %, bag receive − "
                      f"publish p99 {_ms(m['record_latency_p99_s'])}, safe transitions "
@@ -225,7 +230,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n", 1)[0])
     parser.add_argument("--seconds", type=float, default=20.0)
     parser.add_argument("--rounds", type=int, default=1)
-    parser.add_argument("--layouts", default="composed,per-node")
+    parser.add_argument("--layouts", default="composed,channel-apart,per-node")
     parser.add_argument("--scheduling", default="normal,fifo")
     parser.add_argument("--domain-id", type=int, default=90)
     parser.add_argument("--json", action="store_true", help="print the numbers as JSON")

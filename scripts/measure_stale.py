@@ -35,7 +35,7 @@ def main(argv: list[str] | None = None) -> int:
     master_cmd: list[tuple[float, float]] = []
     slave_state: list[tuple[float, float]] = []
     results: list[tuple[float, float]] = []
-    with Graph(load_config("default"), domain_id=args.domain_id,
+    with Graph(load_config("default").with_apart("/channel"), domain_id=args.domain_id,
                overrides={"/master/sim": {"motion_start": 0.2}}) as g:
         def on_command(data: bytes) -> None:
             s = decode_joint_state(data)

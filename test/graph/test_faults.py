@@ -75,10 +75,11 @@ def test_kill_and_restart(tmp_path: Path, ros_domain: int) -> None:
         "/channel": {"forward.delay": DELAY_S, "backward.delay": DELAY_S},
         "/master/sim": {"motion_start": 0.2},
     }
-    # The slave controller in a process of its own: it dies while its device lives on (the
-    # other nodes stay composed: one process per node does not fit two cores, docs/nodes.md).
-    graph = Graph(load_config("default").with_apart("/slave/controller"), domain_id=ros_domain,
-                  overrides=overrides, run_dir=tmp_path / "logs")
+    # The slave controller and the channel in processes of their own: each dies while the
+    # rest lives on (the other nodes stay composed: one process per node does not fit two
+    # cores, docs/nodes.md).
+    config = load_config("default").with_apart("/slave/controller").with_apart("/channel")
+    graph = Graph(config, domain_id=ros_domain, overrides=overrides, run_dir=tmp_path / "logs")
     with graph as g:
         g.wait_connected(30.0)
         obs = observe(g, [topics.MASTER_DEVICE_COMMAND, topics.SLAVE_STATE,

@@ -44,30 +44,35 @@ def test_configs_parse_and_bad_configs_are_reported(tmp_path: Path, ros_domain: 
     default = load_config("default")
     assert [[n.node for n in p.nodes] for p in default.processes] == [
         ["/master/sim", "/master/controller"],
-        ["/slave/sim", "/slave/controller", "/slave/estimator"], ["/channel"]]
+        ["/slave/sim", "/slave/controller", "/channel", "/slave/estimator"]]
     split = default.with_layout("per-node")
     assert [p.name for p in split.processes] == [
-        "master_sim", "master_controller", "slave_sim", "slave_controller", "slave_estimator",
-        "channel"]
+        "master_sim", "master_controller", "slave_sim", "slave_controller", "channel",
+        "slave_estimator"]
     assert [p.nodes for p in split.processes] == [(n,) for n in default.nodes]
     assert split.expect["/slave/state"] == (1, 2)  # the estimator's subscription too
     assert split.process("slave_estimator").nice == 5
     apart = default.with_apart("/slave/controller")
     assert [[n.node for n in p.nodes] for p in apart.processes] == [
-        ["/master/sim", "/master/controller"], ["/slave/sim", "/slave/estimator"],
-        ["/slave/controller"], ["/channel"]]
+        ["/master/sim", "/master/controller"], ["/slave/sim", "/channel", "/slave/estimator"],
+        ["/slave/controller"]]
     assert apart.process("slave_controller").priority == 25
     assert apart.expect["/slave/device/command"] == (1, 1)  # its site's links, over DDS
     assert "/master/device/command" not in apart.expect  # still in-process
+    # DESIGN §2's three processes: the channel on its own.
+    three = default.with_apart("/channel")
+    assert [p.name for p in three.processes] == ["master", "slave", "channel"]
+    assert three.process("channel").priority == 28
+    assert three.expect == default.expect  # the sites' links stay in-process
     with pytest.raises(ConfigError, match="no composed process has the node '/channel'"):
-        default.with_apart("/channel")
+        three.with_apart("/channel")
     assert default.start == ("/master/sim", "/slave/sim")
     assert default.time == "real"
     sim = load_config("sim-time")
     assert sim.time == "sim"
     assert sim.processes == default.processes
     assert sim.params[: len(default.params)] == default.params
-    assert sim.expect["/clock"] == (1, 2)
+    assert sim.expect["/clock"] == (1, 1)
 
     with pytest.raises(ConfigError, match=r"known: .*default"):
         load_config("no-such-config")
@@ -120,7 +125,7 @@ def test_default_graph_connects_runs_and_stops_cleanly(tmp_path: Path, ros_domai
                      "both sites engaged")
         assert float(status["channel/forward"]["delivered"]) > 0.0
         pids = [p.pid for p in g.processes.values()]
-    assert set(graph.processes) == {"master", "slave", "channel"}
+    assert set(graph.processes) == {"master", "slave"}
     assert graph.result.status == dict.fromkeys(graph.processes, 0)
     # Every topic of the graph, as each process published it (the composed recorder).
     info = bag_info(tmp_path / "bag")
@@ -172,8 +177,9 @@ def test_cli_stops_everything_on_sigint(tmp_path: Path, ros_domain: int) -> None
         assert cli.stdout is not None
         line = cli.stdout.readline()  # blocks until connected (or the CLI failed)
         assert "connected" in line, line + cli.stderr.read() if cli.stderr else ""
-        # The CLI itself inherits ROS_DOMAIN_ID from the fixture: count its children only.
-        assert len(set(_alive_on_domain(ros_domain)) - {cli.pid}) >= 3
+        # The CLI itself inherits ROS_DOMAIN_ID from the fixture: count its children only
+        # (the default graph's two site processes).
+        assert len(set(_alive_on_domain(ros_domain)) - {cli.pid}) >= 2
         cli.send_signal(signal.SIGINT)
         out, err = cli.communicate(timeout=30)
     finally:

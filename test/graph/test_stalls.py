@@ -73,8 +73,10 @@ def _engaged(status: dict[str, dict[str, str]]) -> bool:
 
 def test_short_stalls_leave_the_predictor_alone_long_ones_are_safe(
         tmp_path: Path, ros_domain: int) -> None:
-    graph = Graph(load_config("default"), domain_id=ros_domain, run_dir=tmp_path / "logs",
-                  overrides={"/master/sim": {"motion_start": 0.2}})
+    # The channel in a process of its own (DESIGN §2's three processes), so that it can
+    # stall alone: the network, apart from either site.
+    graph = Graph(load_config("default").with_apart("/channel"), domain_id=ros_domain,
+                  run_dir=tmp_path / "logs", overrides={"/master/sim": {"motion_start": 0.2}})
     with graph as g:
         g.wait_connected(60.0)
         status = watch(g)

@@ -1,10 +1,12 @@
 # The live graph in simulation, real time at 1 kHz, like `teleop experiment thesis-6.2.5-2`:
 # 300 ms each way, local force feedback from the estimated environment, medium sponge.
-# Format: teleop_bringup/graph_config.py. Three processes (DESIGN §2, "Nodes and processes"):
-# the master site (device + controller), the slave site (device + controller + estimator),
-# each composed on one executor with the device and controller wired in-process, and the
-# channel, which is the network. `teleop graph --layout per-node` runs every node in its own
-# process instead (what docs/nodes.md's benchmark compares against).
+# Format: teleop_bringup/graph_config.py. Two processes: the master site (device +
+# controller) and the slave site (device + controller + estimator) with the channel, the
+# emulated network, at the slave's end of the link (as on two hosts, test/graph/test_two_hosts.py);
+# each composed on one executor, the device and controller wired in-process. A departure from
+# DESIGN §2 ("the channel is always its own process"), measured in docs/nodes.md: the graph
+# takes ~30 % of the machine less than with the channel apart. `teleop graph --apart /channel`
+# runs DESIGN §2's three processes; `--layout per-node` one process per node.
 description: "thesis 6.2.5-2 live: 300 ms each way, local force feedback, medium sponge, 1 kHz"
 time: real
 params: [default.params.yaml]
@@ -22,8 +24,8 @@ processes:
     nodes:
       - {executable: teleop_sim_node, node: /slave/sim}
       - {executable: teleop_slave_node, node: /slave/controller, priority: 25}
+      - {executable: teleop_channel_node, node: /channel, priority: 28}
       - {executable: teleop_estimator_node, node: /slave/estimator, priority: 0, nice: 5}
-  - {name: channel, executable: teleop_channel_node, node: /channel, priority: 28}
 # Scenario time 0 (`epoch`) is set on these once the graph is connected.
 start: [/master/sim, /slave/sim]
 # topic: [publishers, subscribers] (at least) before the graph counts as connected

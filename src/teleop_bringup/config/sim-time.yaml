@@ -7,7 +7,7 @@ description: "the default graph on simulated time: /clock at 2x real time, 250 H
 extends: default
 time: sim
 params: [sim-time.params.yaml]
-# /clock: one subscription per process that takes it (teleop_runtime.clock): the slave site and
-# the channel (the master site drives its clock itself).
+# /clock: one subscription per process that takes it (teleop_runtime.clock): the slave site
+# with the channel (the master site drives its clock itself).
 expect:
-  /clock: [1, 2]
+  /clock: [1, 1]

@@ -164,7 +164,8 @@ class GraphConfig:
     def with_apart(self, node: str) -> GraphConfig:
         """This config with `node` in a process of its own (named as in the per-node
         layout) and the other nodes of its process still composed; the topology expected
-        grows by the links of that node's site (`expect_split` in its namespace)."""
+        grows by the links of that node's site (`expect_split` in its namespace; none for a
+        node in the root namespace, such as the channel)."""
         processes: list[ProcessSpec] = []
         moved: NodeSpec | None = None
         for p in self.processes:
@@ -179,8 +180,11 @@ class GraphConfig:
         if moved is None:
             raise ConfigError(f"config {self.name}: no composed process has the node {node!r}; "
                               f"nodes: {', '.join(n.node for n in self.nodes)}")
+        # A site's node takes its site's links over DDS now; a node of no site (the channel)
+        # none that the composed processes had in-process.
         site = f"{moved.namespace.rstrip('/')}/"
-        links = {t: c for t, c in self.expect_split.items() if t.startswith(site)}
+        links = ({t: c for t, c in self.expect_split.items() if t.startswith(site)}
+                 if moved.namespace != "/" else {})
         return replace(self, processes=tuple(processes), expect={**self.expect, **links})
 
     def process(self, name: str) -> ProcessSpec:

@@ -34,6 +34,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--layout", choices=("composed", "per-node"), default="composed",
                         help="processes as the config composes them (default), or one "
                              "process per node")
+    parser.add_argument("--apart", action="append", default=[], metavar="NODE",
+                        help="run NODE in a process of its own, the rest as composed (e.g. "
+                             "--apart /channel: the channel as its own process, DESIGN §2's "
+                             "three-process layout; repeatable)")
     parser.add_argument("--recorder", choices=("composed", "process"), default="composed",
                         help="with --record: every process records what it publishes and the "
                              "parts are merged (default), or a `teleop bag record` process "
@@ -95,6 +99,8 @@ def run(args: argparse.Namespace) -> int:
             print(f"  {name:12s} {load_config(name).description}")
         return 0
     config = load_config(args.config)
+    for node in args.apart:
+        config = config.with_apart(node)
     overrides = parse_assignments(args.assignments)
     graph = Graph(config, domain_id=args.domain_id, overrides=overrides, run_dir=args.logs,
                   record=args.record, stop=stop_on_signals(), layout=args.layout,
