@@ -30,7 +30,6 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
 import resource
 import sys
 import tempfile
@@ -40,7 +39,7 @@ from typing import Any
 
 from teleop_bringup.graph import Graph, load_config, watch
 from teleop_bringup.graph_config import Layout
-from teleop_bringup.host import HostMeter
+from teleop_bringup.host import HostMeter, process_cpu_seconds
 from teleop_bringup.processes import realtime_permitted
 from teleop_core.bag import iter_raw
 from teleop_core.wire import decode_joint_state
@@ -62,11 +61,6 @@ STREAMS = {
     "/slave/remote/slave_command": ("channel", "published /slave/remote/slave_command"),
     "/master/remote/slave_state": ("channel", "published /master/remote/slave_state"),
 }
-
-
-def _cpu_seconds(pid: int) -> float:
-    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
 def _self_cpu() -> float:
@@ -108,14 +102,14 @@ def measure(layout: str, fifo: bool, seconds: float, domain_id: int) -> dict[str
         start = {k: dict(v) for k, v in status.items()}
         marks.append((time.time(), start))
         pids = {name: p.pid for name, p in g.processes.items() if p.pid is not None}
-        cpu0 = {name: _cpu_seconds(pid) for name, pid in pids.items()}
+        cpu0 = {name: process_cpu_seconds(pid) for name, pid in pids.items()}
         self0 = _self_cpu()
         host = HostMeter()
         t0 = time.monotonic()
         g.run(seconds)
         wall = time.monotonic() - t0
         load = host.read()
-        cpu = {name: 100.0 * (_cpu_seconds(pid) - cpu0[name]) / wall
+        cpu = {name: 100.0 * (process_cpu_seconds(pid) - cpu0[name]) / wall
                for name, pid in pids.items()}
         cpu["harness"] = 100.0 * (_self_cpu() - self0) / wall
         end = {k: dict(v) for k, v in status.items()}

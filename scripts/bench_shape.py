@@ -21,9 +21,8 @@ import os
 import subprocess
 import sys
 import time
-from pathlib import Path
 
-from teleop_bringup.host import HostMeter
+from teleop_bringup.host import HostMeter, process_cpu_seconds
 
 PERIOD_S = 1e-3
 ROUTES = {
@@ -74,11 +73,6 @@ def process(role: str, seconds: float) -> None:
     rclpy.shutdown()
 
 
-def _cpu_s(pid: int) -> float:
-    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
-
-
 def measure(layout: str, seconds: float, domain_id: int) -> tuple[list[float], float]:
     """CPU % of each process of `layout` over `seconds` of steady state, and the host steal."""
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain_id), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
@@ -88,12 +82,13 @@ def measure(layout: str, seconds: float, domain_id: int) -> tuple[list[float], f
              for role in LAYOUTS[layout]]
     try:
         time.sleep(settle)
-        cpu0 = [_cpu_s(p.pid) for p in procs]
+        cpu0 = [process_cpu_seconds(p.pid) for p in procs]
         host = HostMeter()
         t0 = time.monotonic()
         time.sleep(seconds)
         wall = time.monotonic() - t0
-        cpu = [100.0 * (_cpu_s(p.pid) - c) / wall for p, c in zip(procs, cpu0, strict=True)]
+        cpu = [100.0 * (process_cpu_seconds(p.pid) - c) / wall
+               for p, c in zip(procs, cpu0, strict=True)]
         load = host.read()
     finally:
         for p in procs:

@@ -6,7 +6,7 @@ import os
 from pathlib import Path
 
 import pytest
-from teleop_bringup.host import HostLoad, HostMeter
+from teleop_bringup.host import HostLoad, HostMeter, process_cpu_seconds
 
 
 def _stat(path: Path, user: int, idle: int, iowait: int, steal: int) -> None:
@@ -34,3 +34,12 @@ def test_nothing_measured_is_none_not_an_error(tmp_path: Path) -> None:
     assert HostMeter(stat).read() is None  # no tick passed
     stat.write_text("cpu  garbage\n", encoding="ascii")
     assert HostMeter(stat).read() is None
+
+
+def test_process_cpu_seconds_counts_what_the_process_used() -> None:
+    before = process_cpu_seconds(os.getpid())
+    end = os.times().elapsed + 0.3
+    while os.times().elapsed < end:  # busy for 0.3 s of wall time
+        pass
+    used = process_cpu_seconds(os.getpid()) - before
+    assert 0.0 < used <= 0.3 + 2 * 0.01 * 2  # ticks of 10 ms, either end

@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import os
 import random
 import time
 from pathlib import Path
@@ -41,6 +40,7 @@ from teleop_bringup.commands.demo import (
 from teleop_bringup.experiment.metrics import compute_metrics
 from teleop_bringup.experiment.scenarios import build_teleoperation
 from teleop_bringup.graph import Graph, GraphConfig, load_config, observe, watch
+from teleop_bringup.host import process_cpu_seconds
 from teleop_runtime.contract import EVENT_QOS
 from teleop_runtime.diagnostics import DIAGNOSTICS_TOPIC
 
@@ -137,12 +137,6 @@ def rate_hz(config: GraphConfig) -> float:
     return rate
 
 
-def _cpu_s(pid: int | None) -> float:
-    """CPU time (user + system, s) of process `pid` so far."""
-    fields = Path(f"/proc/{pid}/stat").read_text(encoding="utf-8").rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
-
-
 def _spans(t: np.ndarray, mask: np.ndarray) -> list[tuple[float, float]]:
     """(first, last) scenario times of the runs of True in `mask`."""
     edges = np.flatnonzero(np.diff(np.concatenate(([0], mask.astype(np.int8), [0]))))
@@ -191,12 +185,13 @@ def _run(name: str, rate: float, tmp_path: Path) -> Run:
         obs = observe(g, JOINT_TOPICS, WRENCH_TOPICS)
         epoch = g.start_scenario()
         start = time.monotonic()
-        cpu0 = {n: _cpu_s(proc.pid) for n, proc in g.processes.items()}
+        pids = {n: proc.pid for n, proc in g.processes.items() if proc.pid is not None}
+        cpu0 = {n: process_cpu_seconds(pid) for n, pid in pids.items()}
         g.spin_until(lambda: g.now() >= epoch + DURATION_S + TAIL_S, DURATION_S + 20.0,
                      "the end of the scenario")
         wall = time.monotonic() - start
-        cpu = {n: round(100.0 * (_cpu_s(proc.pid) - cpu0[n]) / wall)
-               for n, proc in g.processes.items()}
+        cpu = {n: round(100.0 * (process_cpu_seconds(pid) - cpu0[n]) / wall)
+               for n, pid in pids.items()}
         hardware = {n: dict(s) for n, s in statuses.items() if n.endswith("/hardware")}
     assert g.result.status == dict.fromkeys(g.processes, 0), g.result
     rec = live_recording(obs.joint, obs.wrench, epoch, setup, wall)

@@ -15,6 +15,12 @@ from pathlib import Path
 PROC_STAT = Path("/proc/stat")
 
 
+def process_cpu_seconds(pid: int) -> float:
+    """CPU time (user + system, s) process `pid` has used so far (/proc/<pid>/stat)."""
+    fields = Path(f"/proc/{pid}/stat").read_text(encoding="ascii").rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
 def _ticks(path: Path) -> tuple[int, int, int] | None:
     """(steal, idle + iowait, all) CPU ticks since boot, None where /proc/stat is not."""
     try:
