@@ -2,20 +2,24 @@
 
 Runs a short scenario through `default` (sim nodes, with the drives' one-period setpoint
 latency: SETPOINT_LATENCY) and through `can` (per site an emulated drive on its own
-udp_multicast port and a `teleop_hardware_node`), both at TEST_RATE_HZ (250 Hz; the `can`
-config's 500 Hz leaves the two cores no headroom, docs/hardware.md), and checks that the CAN
-graph connects, that the loop runs (both device topics at about the configured rate, neither
-controller in its safe state once the scenario runs) and that its closed-loop metrics (position
-tracking RMSE, force transparency RMSE with the drives' ground truth) stay within a noise band
-of the sim-node run. docs/hardware.md ("Full graph through CAN") lists measured numbers.
+udp_multicast port, and a site process composing the `teleop_hardware_node` with its
+controller), both at TEST_RATE_HZ (500 Hz, the `can` config's rate), each recorded by the composed
+recorder; checks that the CAN graph connects, that the loop runs (device samples at about the
+configured rate, every controller served ≥ MIN_CONSUMED of its drive's samples, neither
+controller in its safe state once the scenario runs), that every stream the metrics use is in
+the bag (≥ MIN_RECORDED_FRACTION of the periods, #11's delivery target), and that its
+closed-loop metrics (position tracking RMSE, force transparency RMSE with the drives' ground
+truth) stay within a band of the sim-node run. docs/hardware.md ("Full graph through CAN")
+lists measured numbers.
 
-Robustness on two shared cores: the rate (and port) overrides go into a params file written
-once (not Graph's `overrides=`, whose file is rewritten while processes start); the scenario
-starts only once both controllers report being out of their safe state; "engaged" is judged
-by the controllers' own counters as well as by what the probe saw; and a run whose probe was
-starved (under MIN_COVERAGE of some stream) is measured once more, since its metrics would
-measure the probe's gaps. Each run prints what it measured, the probe's coverage and the CPU
-of every process, and keeps its recording (recording.npz) in the run's directory.
+The metrics come from the bag, not from a subscriber of the test's: every sample is there,
+whatever the test process's own scheduling. The overrides (rate, ports) go into a params file
+written once (not Graph's `overrides=`, whose file is rewritten while processes start); the
+scenario starts only once both controllers report being out of their safe state; "engaged" is
+judged by the controllers' own counters and by the recorded prediction / echo; a run in which
+a controller left its engaged state is measured once more (its metrics would measure the
+outage). Each run prints what it measured, the recorded fractions and the CPU of every
+process, and keeps its recording (recording.npz, the bag) in the run's directory.
 """
 
 from __future__ import annotations
@@ -32,14 +36,15 @@ import pytest
 import yaml
 from diagnostic_msgs.msg import DiagnosticArray
 from teleop_bringup.commands.demo import (
-    JOINT_TOPICS,
-    WRENCH_TOPICS,
+    MIN_RECORDED_FRACTION,
     live_recording,
+    recorded_signals,
     scenario_values,
+    surface_arrival,
 )
 from teleop_bringup.experiment.metrics import compute_metrics
 from teleop_bringup.experiment.scenarios import build_teleoperation
-from teleop_bringup.graph import Graph, GraphConfig, load_config, observe, watch
+from teleop_bringup.graph import Graph, GraphConfig, load_config, watch
 from teleop_bringup.host import process_cpu_seconds
 from teleop_runtime.contract import EVENT_QOS
 from teleop_runtime.diagnostics import DIAGNOSTICS_TOPIC
@@ -54,11 +59,12 @@ TAIL_S = 0.5
 ENGAGED_FROM_S = 0.5
 """After 0.5 s of scenario time the link has been up for longer than the watchdogs: from then
 on neither controller may be in its safe state."""
-TEST_RATE_HZ = 250.0
-"""Rate of both runs (Hz). The `can` config's 500 Hz takes 165–180 % of the two cores, and one
-run in four or five then has a controller stall past its 50 ms watchdog (a scheduling stall:
-the metrics of such a run are its outage); at 250 Hz the graph leaves headroom.
-docs/hardware.md has the 500 Hz figures."""
+TEST_RATE_HZ = 500.0
+"""Rate of both runs (Hz): the `can` config's. At 1 kHz the composed CAN graph takes 186–197 %
+of the two cores here (3 runs): its controllers still consumed ≥ 99.9 % of the drive samples
+and every stream was in the bag, but the CANopen masters' SYNC loops missed 1–8 % of their
+periods and position tracking was 0.71–1.25 mm against 0.32–0.35 mm through the sim nodes
+(docs/hardware.md)."""
 SETPOINT_LATENCY = 1
 """Device periods the sim nodes of the `default` run hold a command back (their
 `setpoint_latency`): a CiA 402 drive in CST applies a setpoint at the SYNC after it arrives,
@@ -70,19 +76,18 @@ DEVICES = {"default": ("/master/sim", "/slave/sim"),
 CONTROLLERS = ("/master/controller", "/slave/controller")
 MIN_RATE_FRACTION = 0.9
 """Device samples per second, at least, as a fraction of the configured rate (counted by the
-device nodes themselves: the probe, under normal scheduling, may miss messages)."""
-MIN_COVERAGE = 0.5
-"""Fraction of each recorded stream's samples over the scenario that the probe must have seen
-for the run's metrics to count. The probe runs under normal scheduling below the SCHED_FIFO
-graph; on two loaded cores it can be starved for 100-500 ms at a time (seen: 17-44 % of the
-samples in a `can` run), and the metrics of such a run measure the gaps, not the loop."""
+device nodes themselves, from /diagnostics)."""
+MIN_CONSUMED = 0.995
+"""Fraction of its device's samples each controller must have consumed over the scenario
+(in-process: the hardware node's `served` over its drive's completed samples; #11's delivery
+target)."""
 POSITION_BAND_M = 0.1e-3
-"""|RMSE_can − RMSE_default| allowed for position tracking (m) at TEST_RATE_HZ: 2.4× the range
-of `default` (0.884–0.925 mm over 6 runs), 1.3× that of `can` (0.878–0.956 mm). Without the
-setpoint latency in `default` the difference is ≈ 0.4 mm (docs/hardware.md)."""
+"""|RMSE_can − RMSE_default| allowed for position tracking (m), set at 250 Hz (2.4× the range
+of `default` over 6 runs there). At 500 Hz, composed (6 runs): `can` 0.507–0.544 mm,
+`default` 0.464–0.536 mm, differences −0.018–0.080 mm."""
 FORCE_BAND_N = 0.1
-"""|RMSE_can − RMSE_default| allowed for force transparency (N): 1.7× the range of `can`
-(1.162–1.220 N over the same runs; `default` 1.184–1.193 N)."""
+"""|RMSE_can − RMSE_default| allowed for force transparency (N), set at 250 Hz (1.7× the range
+of `can` there). At 500 Hz (6 runs): `can` 1.109–1.145 N, `default` 1.112–1.141 N."""
 
 
 @dataclasses.dataclass
@@ -94,9 +99,13 @@ class Run:
     """Device samples per second, from the device nodes' own counters."""
     engaged: dict[str, bool]
     """Per controller: out of its safe state from ENGAGED_FROM_S on, by its own /diagnostics
-    (safe transitions counted by the node) and by what the probe saw (NaN prediction / echo)."""
+    (safe transitions counted by the node) and by the recording (NaN prediction / echo)."""
     coverage: dict[str, float]
-    """Per recorded stream: fraction of its samples over the scenario the probe saw."""
+    """Per recorded stream: its samples in the bag over the scenario, as a fraction of the
+    samples its site's device produced meanwhile."""
+    consumed: dict[str, float]
+    """Per device node: over the scenario, the samples its controller was served (hardware
+    node) or called with (sim node) over those its device produced."""
 
 
 def _isolated(config: GraphConfig) -> tuple[GraphConfig, dict[str, dict[str, Any]]]:
@@ -107,9 +116,10 @@ def _isolated(config: GraphConfig) -> tuple[GraphConfig, dict[str, dict[str, Any
     processes = []
     for spec in config.processes:
         args = list(spec.args)
-        (node,) = spec.nodes
-        if node.executable == "teleop_emulated_drive":
-            args[args.index("--port") + 1] = str(ports[node.namespace])
+        drives = [n for n in spec.nodes if n.executable == "teleop_emulated_drive"]
+        if drives:  # a drive is a process of its own (its args are its command line)
+            (drive,) = spec.nodes
+            args[args.index("--port") + 1] = str(ports[drive.namespace])
         processes.append(dataclasses.replace(spec, args=tuple(args)))
     overrides = {n.node: {"can.port": ports[n.namespace]} for n in config.nodes
                  if n.executable == "teleop_hardware_node"}
@@ -155,12 +165,15 @@ def _run(name: str, rate: float, tmp_path: Path) -> Run:
     if name == "default":
         for node in DEVICES[name]:
             params[node]["setpoint_latency"] = SETPOINT_LATENCY
-    run_dir = tmp_path / name
+    run_dir = tmp_path
     config = _with_params(config, params, run_dir / "test.params.yaml")
     setup = build_teleoperation("thesis-6.2.5-2",
                                 scenario_values(config.params, DURATION_S, rate))
-    with Graph(config, domain_id=DOMAIN_ID, run_dir=run_dir) as g:
-        counts: dict[str, list[tuple[float, int]]] = {n: [] for n in DEVICES[name]}
+    bag = run_dir / "bag"
+    with Graph(config, domain_id=DOMAIN_ID, run_dir=run_dir, record=bag) as g:
+        counts: dict[str, list[tuple[float, int, int]]] = {n: [] for n in DEVICES[name]}
+        """Per device node: (stamp, samples, served) of each report; served is the hardware
+        node's hand-over count (the sim node calls its controller for every sample)."""
         safety: dict[str, list[tuple[float, bool, int]]] = {n: [] for n in CONTROLLERS}
 
         def on_diagnostics(msg: DiagnosticArray) -> None:
@@ -168,7 +181,9 @@ def _run(name: str, rate: float, tmp_path: Path) -> Run:
             for st in msg.status:
                 values = {kv.key: kv.value for kv in st.values}
                 if st.name in counts:
-                    counts[st.name].append((stamp, int(values["samples"])))
+                    samples = int(values["samples"])
+                    counts[st.name].append(
+                        (stamp, samples, int(values.get("served", samples))))
                 elif st.name in safety:
                     safety[st.name].append(
                         (stamp, values["safe"] == "true", int(values["safe_transitions"])))
@@ -182,7 +197,6 @@ def _run(name: str, rate: float, tmp_path: Path) -> Run:
         took += g.spin_until(lambda: all(r and not r[-1][1] for r in safety.values()), 20.0,
                              "both controllers out of their safe state")
         statuses = watch(g)
-        obs = observe(g, JOINT_TOPICS, WRENCH_TOPICS)
         epoch = g.start_scenario()
         start = time.monotonic()
         pids = {n: proc.pid for n, proc in g.processes.items() if proc.pid is not None}
@@ -194,23 +208,36 @@ def _run(name: str, rate: float, tmp_path: Path) -> Run:
                for n, pid in pids.items()}
         hardware = {n: dict(s) for n, s in statuses.items() if n.endswith("/hardware")}
     assert g.result.status == dict.fromkeys(g.processes, 0), g.result
-    rec = live_recording(obs.joint, obs.wrench, epoch, setup, wall)
+    joint, wrench = recorded_signals(bag)
+    rec = live_recording(joint, wrench, epoch, setup, wall, surface_arrival(bag))
     signals: dict[str, Any] = {k: rec[k] for k in rec.signals}
     np.savez_compressed(run_dir / "recording.npz", **signals)  # for a look after a failure
     metrics = compute_metrics(rec)
     rates = {}
     for node, seen in counts.items():
-        (t0, n0), (t1, n1) = seen[0], seen[-1]
+        (t0, n0, _), (t1, n1, _) = seen[0], seen[-1]
         assert t1 - t0 >= 1.0, f"{node}: too few diagnostics"
         rates[node] = (n1 - n0) / (t1 - t0)
-    coverage, gaps = {}, {}
-    for topic, samples in obs.joint.items():
-        t = np.sort([s.stamp - epoch for s in samples])
-        t = t[(t >= 0.0) & (t <= DURATION_S)]
-        coverage[topic] = round(len(t) / (DURATION_S * rate), 3)
-        gaps[topic] = round(1e3 * float(np.max(np.diff(t), initial=0.0)), 1)
+    # In the bag over the scenario, per stream, against what its site's device produced (its
+    # own count): the drives' stamps are SYNC receive times, off the 1 ms grid by their
+    # jitter, so the demo's count of grid periods with a sample would not measure the bag.
+    site_rate = {node.split("/")[1]: r for node, r in rates.items()}
+    coverage = {}
+    for topic, stamps in [*((t, [s.stamp for s in v]) for t, v in joint.items()),
+                          *((t, [st for st, _ in v]) for t, v in wrench.items())]:
+        since = np.asarray(stamps) - epoch
+        count = np.count_nonzero((since >= 0.0) & (since < DURATION_S))
+        coverage[topic] = round(float(count) / (DURATION_S * site_rate[topic.split("/")[1]]), 4)
+    # Over the scenario, from the device nodes' reports (a hardware node's drive cycles from
+    # its activation on, before the controller is attached to it).
+    consumed = {}
+    for node, seen in counts.items():
+        during = [r for r in seen if r[0] >= epoch]
+        assert len(during) >= 2, f"{node}: too few diagnostics during the scenario"
+        (_, n0, s0), (_, n1, s1) = during[0], during[-1]
+        consumed[node] = round((s1 - s0) / (n1 - n0), 4)
     late = rec["t"] >= ENGAGED_FROM_S
-    probe_safe = {"master": _spans(rec["t"], late & (rec["master_safe"] > 0)),
+    seen_safe = {"master": _spans(rec["t"], late & (rec["master_safe"] > 0)),
                   "slave": _spans(rec["t"], late & (rec["slave_safe"] > 0))}
     engaged = {}
     for site, controller in zip(("master", "slave"), CONTROLLERS, strict=True):
@@ -220,48 +247,39 @@ def _run(name: str, rate: float, tmp_path: Path) -> Run:
         before = [r for r in reports if r[0] <= epoch + ENGAGED_FROM_S]
         own = bool(before) and not before[-1][1] and not reports[-1][1] \
             and reports[-1][2] == before[-1][2]
-        engaged[site] = own and not probe_safe[site]
+        engaged[site] = own and not seen_safe[site]
     print(f"{name}: connected in {took:.1f} s; device samples/s "
           f"{ {n: round(r, 1) for n, r in rates.items()} }; "
           f"position RMSE {metrics['position_rmse_m'] * 1e3:.3f} mm, force transparency RMSE "
           f"{metrics['force_transparency_rmse_n']:.3f} N over {metrics['samples_contact']} "
           f"contact samples, peak contact force {metrics['peak_contact_force_n']:.2f} N; "
-          f"engaged {engaged} (safe spans seen by the probe {probe_safe}, controllers' "
+          f"engaged {engaged} (safe spans in the recording {seen_safe}, controllers' "
           f"reports (stamp − epoch, safe, transitions) "
           f"{ {c: [(round(t - epoch, 1), sf, n) for t, sf, n in v] for c, v in safety.items()} }); "
-          f"probe coverage {coverage}, longest gaps (ms) {gaps}; CPU % of a core {cpu}; "
-          f"{hardware}")
-    return Run(metrics, rates, engaged, coverage)
+          f"recorded {coverage}; drive samples the controllers consumed {consumed}; "
+          f"CPU % of a core {cpu}; {hardware}")
+    return Run(metrics, rates, engaged, coverage, consumed)
 
 
-@pytest.mark.skip(reason=(
-    "open (issue #11, CAN graph): with the polled inputs the `default` half now runs at 250 of "
-    "250 periods/s with full probe coverage, but the 8-process `can` half's probe received "
-    "24-26 % of each 250 Hz stream, in gaps of 200-270 ms (1 of 1 full-suite run; `teleop "
-    "graph --config can` alone at 500 Hz relays normally) — not yet explained. Not loosened: "
-    "skipped until understood."))
 def test_can_graph_matches_the_sim_graph(tmp_path: Path) -> None:
     rate = TEST_RATE_HZ
     assert rate <= rate_hz(load_config("can"))
     runs = {}
     for name in ("default", "can"):
-        run = _run(name, rate, tmp_path / "1")
-        if min(run.coverage.values()) < MIN_COVERAGE or not all(run.engaged.values()):
-            # The probe was starved, or a controller stalled past its watchdog: the metrics
-            # measure the machine's scheduling, not the graph. Measure once more; a second
-            # such run fails below.
-            print(f"{name}: probe coverage {run.coverage}, engaged {run.engaged}: "
-                  "measuring again")
-            run = _run(name, rate, tmp_path / "2")
+        run = _run(name, rate, tmp_path / name / "1")
+        if not all(run.engaged.values()):
+            # A controller stalled past its watchdog: the metrics measure the outage, not the
+            # loop. Measure once more; a second such run fails below.
+            print(f"{name}: engaged {run.engaged}: measuring again")
+            run = _run(name, rate, tmp_path / name / "2")
         runs[name] = run
     sim, can = runs["default"], runs["can"]
 
     for run in (sim, can):
-        assert min(run.coverage.values()) >= MIN_COVERAGE, run.coverage
+        assert min(run.coverage.values()) >= MIN_RECORDED_FRACTION, run.coverage
+        assert all(c >= MIN_CONSUMED for c in run.consumed.values()), run.consumed
         assert all(r >= MIN_RATE_FRACTION * rate for r in run.rates.values()), run.rates
-    assert sim.engaged == {"master": True, "slave": True}
-    assert can.engaged == {"master": True, "slave": True}
-    for run in (sim, can):
+        assert run.engaged == {"master": True, "slave": True}
         assert run.metrics["stable"]
         assert run.metrics["samples_contact"] > 0  # the sponge was reached: transparency counts
         assert math.isfinite(run.metrics["force_transparency_rmse_n"])

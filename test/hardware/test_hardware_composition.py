@@ -21,9 +21,11 @@ from rclpy.experimental.events_executor import EventsExecutor
 from rclpy.lifecycle import TransitionCallbackReturn
 from rclpy.parameter import Parameter
 from teleop_core.samples import JointSample
+from teleop_core.wire import decode_joint_state
 from teleop_hardware.node import HardwareDeviceNode
 from teleop_hardware.profile import TARGET_TORQUE, DriveState
 from teleop_runtime.composition import DeviceController, LocalDevice
+from teleop_runtime.outlet import outlets_of
 
 pytestmark = pytest.mark.ros
 
@@ -165,3 +167,24 @@ def test_a_non_finite_force_is_dropped_and_counted(
     assert client is not None
     assert client.trip_reason is None
 
+
+
+def test_a_recording_process_taps_every_served_sample(
+    site: tuple[HardwareDeviceNode, EventsExecutor],
+) -> None:
+    """Composed, device/state goes to DDS only while someone subscribes; the process's recorder
+    (`teleop_runtime.recording`) taps its outlet and gets every sample the controller got."""
+    node, executor = site
+    controller = Controller(force=0.3)
+    node.attach_controller(controller)
+    assert node.trigger_configure() == SUCCESS
+    (state,) = [o for o in outlets_of(node) if o.topic == "/slave/device/state"]
+    tapped: list[bytes] = []
+    state.tap = tapped.append
+    assert node.trigger_activate() == SUCCESS
+    assert spin_until(executor, lambda: len(controller.samples) > 100)
+    assert node.trigger_deactivate() == SUCCESS
+    spin_until(executor, lambda: False, 0.05)
+    assert len(tapped) == len(controller.samples) == node.served
+    assert [decode_joint_state(data).stamp for data in tapped] \
+        == [s.stamp for s in controller.samples]

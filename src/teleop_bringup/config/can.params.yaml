@@ -1,15 +1,16 @@
 # Overrides of default.params.yaml for the `can` graph (applied after it): the CANopen masters
 # of the two sites. Each site is its own bus = its own udp_multicast port (the drive's --port
 # in can.yaml); the group is the default one.
-# The whole graph runs at 500 Hz, not 1 kHz: on a 2-core machine the 1 kHz CAN graph (two
-# CANopen masters at ~37 % of a core each, two drives at ~26 %, plus the controllers, channel
-# and estimator) needs more than the two cores and the controllers starve; at 500 Hz it takes
-# ~110 % (docs/hardware.md, "Full graph through CAN"). 500 divides the drives' 5 kHz plant.
+# The whole graph runs at 500 Hz. At 1 kHz on a 2-core machine it takes 186-197 % of the
+# 200 % (3 runs, docs/hardware.md): the two emulated drives alone ~70 %, most of it python-can's
+# udp_multicast transport (every frame a datagram, a msgpack decode and a thread wake-up in
+# each process on the bus), which on the real rig is the drives' own hardware and socketcan.
+# The controllers still consume every drive sample, but the CANopen masters' SYNC loops miss
+# 1-8 % of their periods and tracking suffers. 500 divides the drives' 5 kHz plant.
 # The command watchdog is 125 periods (0.25 s), not the sim nodes' 50 ms: the hardware trip
-# latches (the sim node's timeout does not), and on two shared cores a controller stall of
-# more than 50 ms happens, which would end the run with a dead site. The heartbeat timeout is
-# 1 s instead of 0.3 s: while the eight processes start on two cores, a drive's heartbeat can
-# be late by more than 0.3 s, and the trip latches.
+# latches (the sim node's timeout does not), and a controller stall of more than 50 ms would
+# end the run with a dead site. The heartbeat timeout is 1 s instead of 0.3 s: while the
+# processes start, a drive's heartbeat can be late by more than 0.3 s, and the trip latches.
 /**:
   ros__parameters:
     rate_hz: 500.0

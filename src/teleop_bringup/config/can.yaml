@@ -2,8 +2,11 @@
 # (docs/hardware.md, "Full graph through CAN"): per site an emulated CiA 402 drive
 # (`teleop_emulated_drive`: the same LM2070 plant simulator and the same operator / material as
 # the default config's sim nodes) on its own udp_multicast bus, and a `teleop_hardware_node`
-# (CANopen master, CST, autostart) publishing the same device topics. Everything runs at
-# 500 Hz (can.params.yaml: the 1 kHz CAN graph does not fit two cores).
+# (CANopen master, CST, autostart) publishing the same device topics, composed with its
+# site's controller as the sim node is in `default`: the controller's period runs on each
+# drive sample in-process (teleop_runtime.composition), and the slave site also hosts the
+# estimator and the channel. At 500 Hz (can.params.yaml says why not 1 kHz).
+# The drives stay processes of their own: they stand for the drives' own hardware.
 # udp_multicast buses are separated by UDP port, not by group: one port per site.
 # The drives are ROS nodes named like the sim nodes (/master/sim, /slave/sim): they take the
 # scenario `epoch` and publish the ground-truth forces, so `start`, `expect` and `record` are
@@ -24,11 +27,15 @@ processes:
     args: [--node-id, "1", --port, "43122", --material, medium_sponge,
            --contact-position, "0.01", --seed, "2"]
     priority: 30
-  - {name: master_hardware, executable: teleop_hardware_node, node: /master/hardware,
-     priority: 30}
-  - {name: slave_hardware, executable: teleop_hardware_node, node: /slave/hardware,
-     priority: 30}
-  - {name: master, executable: teleop_master_node, node: /master/controller, priority: 25}
-  - {name: slave, executable: teleop_slave_node, node: /slave/controller, priority: 25}
-  - {name: estimator, executable: teleop_estimator_node, node: /slave/estimator, nice: 5}
-  - {name: channel, executable: teleop_channel_node, node: /channel, priority: 28}
+  - name: master
+    priority: 30
+    nodes:
+      - {executable: teleop_hardware_node, node: /master/hardware}
+      - {executable: teleop_master_node, node: /master/controller, priority: 25}
+  - name: slave
+    priority: 30
+    nodes:
+      - {executable: teleop_hardware_node, node: /slave/hardware}
+      - {executable: teleop_slave_node, node: /slave/controller, priority: 25}
+      - {executable: teleop_channel_node, node: /channel, priority: 28}
+      - {executable: teleop_estimator_node, node: /slave/estimator, priority: 0, nice: 5}

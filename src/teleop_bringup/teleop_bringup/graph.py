@@ -40,7 +40,7 @@ from rclpy.qos import QoSProfile
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 from teleop_core.bag.merge import merge_bags
-from teleop_core.errors import ConfigError, StopRequested, TeleopError
+from teleop_core.errors import BagError, ConfigError, StopRequested, TeleopError
 from teleop_core.samples import EnvironmentEstimate, JointSample
 from teleop_core.wire import decode_environment, decode_joint_state, decode_wrench, ns_to_stamp
 from teleop_runtime.contract import CONTROL_QOS, ENVIRONMENT_QOS, EVENT_QOS, deep
@@ -106,6 +106,9 @@ class GraphResult:
 
     status: dict[str, int | None] = field(default_factory=dict)
     escalated: dict[str, str] = field(default_factory=dict)
+    unreadable: dict[str, str] = field(default_factory=dict)
+    """Recorded parts (process name) that could not be read whole, and why: what they held up
+    to the damage is in the bag, the part is kept in the run directory."""
 
 
 class Graph:
@@ -312,9 +315,14 @@ class Graph:
         self._stop_probe()
         if self._parts and self.record is not None:
             parts, self._parts = [p for p in self._parts if p.exists()], []
-            self.recorded = merge_bags(parts, self.record, self.record_topics)
+
+            def unreadable(part: Path, exc: BagError) -> None:
+                self.result.unreadable[part.name] = str(exc)
+
+            self.recorded = merge_bags(parts, self.record, self.record_topics, unreadable)
             for part in parts:
-                shutil.rmtree(part, ignore_errors=True)
+                if part.name not in self.result.unreadable:
+                    shutil.rmtree(part, ignore_errors=True)
         return self.result
 
     # -- probe ----------------------------------------------------------------------------
@@ -505,9 +513,15 @@ class Graph:
         exc_tb: TracebackType | None,
     ) -> Literal[False]:
         self.stop()
-        if self._own_dir and exc_type is None:
+        if self._own_dir and exc_type is None and not self.result.unreadable:
             shutil.rmtree(self.run_dir, ignore_errors=True)
         return False
+
+    def recording_notes(self) -> list[str]:
+        """One line per recorded part that could not be read whole (after `stop`)."""
+        return [f"the recording of process {name} breaks off ({why}): the bag holds it up to "
+                f"there; the part is kept in {self.run_dir / 'recording' / name}"
+                for name, why in self.result.unreadable.items()]
 
 
 @dataclass

@@ -13,9 +13,10 @@ cleanup = disconnect; shutdown and error = safe state, disconnect. `~/estop`
 
 Composed with its site controller (`teleop_runtime.composition`: one process per site, e.g.
 `config/can.yaml`) the node is a `LocalDevice`: `attach_controller` stops taking
-device/command from DDS, and for each drive sample it publishes device/state and calls the
-controller's `control` with the sample, writing the force it returns to the drive
-(`DriveClient.command`; the controller publishes device/command itself). Samples arrive on
+device/command from DDS, and for each drive sample it calls the controller's `control` with
+the sample, writing the force it returns to the drive (`DriveClient.command`; the controller
+publishes device/command itself). device/state is an `EvaluationOutlet` then, as the sim
+node's: published while someone subscribes, and recorded when the process records. Samples arrive on
 python-can's notifier thread, the controller lives on the executor thread: the notifier
 thread only appends the sample to a bounded deque (`HANDOFF_DEPTH`, the DDS path's queue
 depth; an overflow drops the oldest, counted) and, when no hand-over is pending, posts one
@@ -34,7 +35,6 @@ from collections.abc import Mapping, Sequence
 
 from rclpy.context import Context
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
-from rclpy.lifecycle.publisher import LifecyclePublisher
 from rclpy.parameter import Parameter
 from rclpy.subscription import Subscription
 from sensor_msgs.msg import JointState
@@ -53,6 +53,7 @@ from teleop_core.wire import decode_or_nan, encode_joint_state
 from teleop_runtime.composition import DeviceController
 from teleop_runtime.contract import CONTROL_QOS, ros_clock
 from teleop_runtime.diagnostics import Diagnostics
+from teleop_runtime.outlet import EvaluationOutlet
 from teleop_runtime.parameters import Parameters
 from teleop_runtime.session import Component, Session, run
 
@@ -164,7 +165,9 @@ class HardwareDeviceNode(LifecycleNode):
             self.get_namespace().strip("/").split("/")[-1] or "axis")
         self._client: DriveClient | None = None
         self._drive: EmulatedDrive | None = None
-        self._state_pub: LifecyclePublisher | None = None
+        self._state_pub: EvaluationOutlet | None = None
+        self._active = False
+        """Active (the lifecycle state): device/state is published and served only then."""
         self._command_sub: Subscription | None = None
         self._controller: DeviceController | None = None
         self._handoff: deque[JointSample] = deque(maxlen=HANDOFF_DEPTH)
@@ -175,7 +178,7 @@ class HardwareDeviceNode(LifecycleNode):
         """Checks of the force commands (teleop_core.guards): finite, within twice the force
         limit, not from the future, in order; renewed at each configure."""
         self.published = 0
-        """device/state samples published (topic and in-process paths)."""
+        """device/state samples put out: on the topic, or to the in-process controller."""
         self.served = 0
         """Samples handed to the in-process controller."""
         self.handoff_dropped = 0
@@ -288,9 +291,9 @@ class HardwareDeviceNode(LifecycleNode):
             return TransitionCallbackReturn.FAILURE
         self.last_error = None
         self.command_guard = _command_guard(self.params.get_float("force_limit_n"))
-        self._state_pub = self.create_lifecycle_publisher(
-            JointState, self._state_topic, CONTROL_QOS
-        )
+        if self._state_pub is None:  # kept from an earlier configure: the recorder taps it
+            self._state_pub = EvaluationOutlet(self, JointState, self._state_topic,
+                                               CONTROL_QOS)
         if self._controller is None:
             self._command_sub = self.create_subscription(
                 JointState, self._command_topic, self._on_command, CONTROL_QOS, raw=True
@@ -309,9 +312,11 @@ class HardwareDeviceNode(LifecycleNode):
             self._fail("activate failed: not configured")
             return TransitionCallbackReturn.FAILURE
         result = super().on_activate(state)
+        self._active = True
         try:
             client.enable()
         except TeleopError as exc:
+            self._active = False
             self._fail(f"activate failed: {exc}")
             super().on_deactivate(state)
             return TransitionCallbackReturn.FAILURE
@@ -329,6 +334,7 @@ class HardwareDeviceNode(LifecycleNode):
             except TeleopError as exc:
                 self._log.error(f"deactivate: {exc}")
                 ok = False
+        self._active = False
         result = super().on_deactivate(state)
         return result if ok else TransitionCallbackReturn.ERROR
 
@@ -368,15 +374,13 @@ class HardwareDeviceNode(LifecycleNode):
         self._log.error(reason)
 
     def _release(self) -> None:
+        self._active = False
         client, self._client = self._client, None
         drive, self._drive = self._drive, None
         if client is not None:
             client.disconnect()
         if drive is not None:
             drive.close()
-        if self._state_pub is not None:
-            self.destroy_lifecycle_publisher(self._state_pub)
-            self._state_pub = None
         if self._command_sub is not None:
             self.destroy_subscription(self._command_sub)
             self._command_sub = None
@@ -405,8 +409,7 @@ class HardwareDeviceNode(LifecycleNode):
 
     def _hand_over(self, sample: JointSample) -> None:
         """Notifier thread: queue `sample` for the executor thread and wake it if needed."""
-        pub = self._state_pub
-        if pub is None or not pub.is_activated:
+        if not self._active:
             return
         queue = self._handoff
         if len(queue) == HANDOFF_DEPTH:
@@ -429,11 +432,12 @@ class HardwareDeviceNode(LifecycleNode):
         for _ in range(len(queue)):
             sample = queue.popleft()
             pub, client = self._state_pub, self._client
-            if pub is None or client is None or controller is None or not pub.is_activated:
+            if pub is None or client is None or controller is None or not self._active:
                 self.handoff_dropped += 1 + len(queue)
                 queue.clear()
                 return
-            pub.publish(encode_joint_state(sample, self.joint))
+            if pub.wanted:  # observers, the recorder: the controller has it already
+                pub.publish(encode_joint_state(sample, self.joint))
             self.published += 1
             self.served += 1
             force = controller.control(sample)
@@ -467,7 +471,7 @@ class HardwareDeviceNode(LifecycleNode):
             self._hand_over(sample)
             return
         pub = self._state_pub
-        if pub is not None and pub.is_activated and self.context.ok():
+        if pub is not None and self._active and self.context.ok():
             pub.publish(encode_joint_state(sample, self.joint))
             self.published += 1
 

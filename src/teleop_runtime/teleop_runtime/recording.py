@@ -116,10 +116,14 @@ class ProcessRecorder:
         return self._next_write - now
 
     def _hand_over(self) -> None:
-        """The messages tapped so far to the writer (the taps keep appending to one list)."""
-        if self._batch:
-            self._queue.put(partial(self._bag.write_many, self._batch[:]))
-            self._batch.clear()
+        """The messages tapped so far to the writer. The taps keep appending to one list, also
+        from other threads (a hardware node publishes from the CAN notifier thread): the
+        copy and the deletion are one operation each under the GIL, and what is appended
+        between them stays for the next batch."""
+        batch = self._batch
+        if n := len(batch):
+            self._queue.put(partial(self._bag.write_many, batch[:n]))
+            del batch[:n]
 
     def _write_batches(self) -> None:
         """The writer thread: below the loop, does the bag's operations in order until the

@@ -197,8 +197,9 @@ def surface_arrival(bag: Path) -> float:
     return math.inf
 
 
-def _from_bag(bag: Path) -> tuple[dict[str, list[JointSample]],
+def recorded_signals(bag: Path) -> tuple[dict[str, list[JointSample]],
                                   dict[str, list[tuple[float, float]]]]:
+    """The JOINT_TOPICS and WRENCH_TOPICS of a recorded bag, as `live_recording` takes them."""
     from teleop_core.bag import iter_joint_samples, iter_wrench
 
     joint = {topic: list(iter_joint_samples(bag, topic)) for topic in JOINT_TOPICS}
@@ -262,9 +263,11 @@ def run(args: argparse.Namespace) -> int:
         print(f"teleop demo: node failed: {exc}", file=sys.stderr)
         print(f"teleop demo: logs in {graph.run_dir}", file=sys.stderr)
         return EXIT_NODE_FAILED
+    for note in graph.recording_notes():
+        print(f"teleop demo: warning: {note}", file=sys.stderr)
     known_at = math.inf
     if bag is not None:
-        joint, wrench = _from_bag(bag)
+        joint, wrench = recorded_signals(bag)
         known_at = surface_arrival(bag)
     else:
         assert obs is not None

@@ -133,6 +133,8 @@ def run(args: argparse.Namespace) -> int:
     if escalated:
         print("teleop graph: did not stop on SIGINT: "
               + ", ".join(f"{n} ({how})" for n, how in escalated.items()), file=sys.stderr)
+    for note in graph.recording_notes():
+        print(f"teleop graph: warning: {note}", file=sys.stderr)
     if args.record is not None:
         print(f"  recorded {args.record}")
     return 0

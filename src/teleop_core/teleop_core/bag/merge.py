@@ -8,7 +8,7 @@ user asked for, keeping every message, its log time, its type and the offered Qo
 from __future__ import annotations
 
 import heapq
-from collections.abc import Collection, Iterator, Sequence
+from collections.abc import Callable, Collection, Iterator, Sequence
 from pathlib import Path
 
 from rosbags.interfaces import Qos, QosReliability
@@ -39,19 +39,25 @@ def recorded_qos(path: Path | str) -> dict[str, list[Qos]]:
         reader.close()
 
 
+Unreadable = Callable[[Path, BagError], None]
+"""Told about a part that cannot be read (from its start, or from where it breaks off)."""
+
+
 def merge_bags(
-    parts: Sequence[Path], out: Path, topics: Collection[str] | None = None
+    parts: Sequence[Path], out: Path, topics: Collection[str] | None = None,
+    on_unreadable: Unreadable | None = None,
 ) -> dict[str, int]:
-    """Write every message of `parts` (of `topics`; all when None) into the new bag `out`,
-    ordered by log time; returns the message count per topic. A part that cannot be read is
-    a BagError naming it."""
+    """Write every message of `parts` (of `topics`, in whichever part each is; all when None)
+    into the new bag `out`, ordered by log time; returns the message count per topic. A part
+    that cannot be read is a BagError naming it; with `on_unreadable`, it is reported there
+    instead and what it holds up to the damage is merged (a process killed while writing)."""
     streams: list[Iterator[tuple[int, int, str, str, bytes]]] = []
     types: dict[str, str] = {}
     offers: dict[str, list[Qos]] = {}
     for index, part in enumerate(parts):
         for topic, qos in recorded_qos(part).items():
             offers.setdefault(topic, []).extend(qos)
-        streams.append(_keyed(part, index, topics))
+        streams.append(_keyed(part, index, topics, on_unreadable))
     counts: dict[str, int] = {}
     with BagWriter(out) as bag:
         for log_time, _, topic, msgtype, data in heapq.merge(*streams):
@@ -67,10 +73,17 @@ def merge_bags(
     return counts
 
 
-def _keyed(part: Path, index: int, topics: Collection[str] | None
-           ) -> Iterator[tuple[int, int, str, str, bytes]]:
-    for topic, msgtype, log_time, data in iter_raw(part, topics):
-        yield log_time, index, topic, msgtype, data
+def _keyed(part: Path, index: int, topics: Collection[str] | None,
+           on_unreadable: Unreadable | None) -> Iterator[tuple[int, int, str, str, bytes]]:
+    wanted = None if topics is None else set(topics)
+    try:  # filtered here: a part holds only its own process's topics
+        for topic, msgtype, log_time, data in iter_raw(part):
+            if wanted is None or topic in wanted:
+                yield log_time, index, topic, msgtype, data
+    except BagError as exc:
+        if on_unreadable is None:
+            raise
+        on_unreadable(part, exc)
 
 
 def _merged_qos(offers: list[Qos]) -> Qos | None:
