@@ -26,12 +26,11 @@ from pathlib import Path
 import pytest
 import yaml
 from diagnostic_msgs.msg import DiagnosticArray
-from sensor_msgs.msg import JointState
 from teleop_bringup.estimate import EstimateConfig, estimate_bag
 from teleop_bringup.graph import Graph, ManagedProcess, load_config, observe, stop_processes
 from teleop_core.bag.decode import iter_joint_arrays
 from teleop_core.samples import EnvironmentEstimate
-from teleop_runtime.contract import CONTROL_QOS, EVENT_QOS
+from teleop_runtime.contract import EVENT_QOS
 from teleop_runtime.diagnostics import DIAGNOSTICS_TOPIC
 
 from teleop_core import topics
@@ -118,21 +117,16 @@ def replay(run_dir: Path, params: dict[str, object], last_stamp: float, domain_i
 
             g.node.create_subscription(DiagnosticArray, DIAGNOSTICS_TOPIC, on_diagnostics,
                                        EVENT_QOS)
-            probe = g.node.create_subscription(JointState, topics.SLAVE_STATE, lambda _: None,
-                                               CONTROL_QOS, raw=True)
             player.start()
 
             def matched() -> bool:
-                """The player's publisher is matched: the probe's own subscription has it, and
-                the probe sees it next to the estimator's subscription."""
-                pubs = g.node.get_publishers_info_by_topic(topics.SLAVE_STATE)
-                subs = g.node.get_subscriptions_info_by_topic(topics.SLAVE_STATE)
-                return (probe.get_publisher_count() >= 1
-                        and any(i.node_name == PLAYER for i in pubs)
-                        and any(i.node_name == "estimator" for i in subs))
+                """The player's publisher is matched with the estimator's input, as the
+                estimator reports it. That the probe sees both endpoints says nothing about
+                whether they have discovered each other: seen here, 2 s later (its first
+                ~2 600 samples lost to the estimator, in every attempt of some runs)."""
+                return int(counters.get("state_publishers", "0")) >= 1
 
             g.spin_until(matched, 20.0, "the player's publisher to be matched")
-            g.spin_until(lambda: "samples" in counters, 5.0, "the estimator's diagnostics")
             assert counters["samples"] == "0"  # paused: nothing was played yet
             assert g.trigger(f"/{PLAYER}/resume") == (True, "resumed")
             g.spin_until(lambda: player.poll() is not None, 40.0, "the end of the playback")
@@ -165,7 +159,7 @@ def test_replayed_bag_through_live_estimator_matches_offline(
     for attempt in range(ATTEMPTS):
         counters, final, summary = replay(tmp_path / f"attempt-{attempt}",
                                           node_parameters(config), stamps[-1], ros_domain)
-        print(f"attempt {attempt}: {counters.get('samples')} samples; {summary}")
+        print(f"attempt {attempt}: {counters.get('samples')} samples; {summary}; {counters}")
         assert counters["dropped_out_of_order"] == "0", counters
         assert counters["dropped_nonfinite"] == "0", counters
         assert counters["rejected"] == "0", counters
