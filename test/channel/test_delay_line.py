@@ -53,6 +53,19 @@ def test_constant_delay_delivers_on_the_exact_tick() -> None:
     assert np.max(np.abs(line.statistics.delay_errors())) < 1e-12
 
 
+def test_pop_time_measures_the_real_lateness_of_early_and_late_deliveries() -> None:
+    """A delivery `early` before it is due records that as a negative error, not as on time
+    (the channel node's tolerance), and a late pop its lateness."""
+    line: DelayLine[str] = DelayLine(ConstantDelay(0.3), np.random.default_rng(0),
+                                     measure_pop_time=True)
+    line.push("early", 0.0)
+    line.push("late", 0.001)
+    assert line.pop_due(0.2999, early=0.0) == []
+    assert line.pop_due(0.2999, early=2e-4) == ["early"]
+    assert line.pop_due(0.3015) == ["late"]
+    assert line.statistics.delay_errors() == pytest.approx([-1e-4, 5e-4], abs=1e-12)
+
+
 def test_pop_due_order_next_due_and_pending() -> None:
     line: DelayLine[str] = DelayLine(_Scripted([(0.5,), (0.1,), (0.2,)]), np.random.default_rng(0))
     for name, t in (("a", 0.0), ("b", 0.1), ("c", 0.2)):

@@ -5,7 +5,8 @@
 # (CANopen master, CST, autostart) publishing the same device topics, composed with its
 # site's controller as the sim node is in `default`: the controller's period runs on each
 # drive sample in-process (teleop_runtime.composition), and the slave site also hosts the
-# estimator and the channel. At 500 Hz (can.params.yaml says why not 1 kHz).
+# estimator and the channel (listed first, as in `default`). At 500 Hz (can.params.yaml says
+# why not 1 kHz).
 # The drives stay processes of their own: they stand for the drives' own hardware.
 # udp_multicast buses are separated by UDP port, not by group: one port per site.
 # The drives are ROS nodes named like the sim nodes (/master/sim, /slave/sim): they take the
@@ -35,7 +36,7 @@ processes:
   - name: slave
     priority: 30
     nodes:
+      - {executable: teleop_channel_node, node: /channel, priority: 28}
       - {executable: teleop_hardware_node, node: /slave/hardware}
       - {executable: teleop_slave_node, node: /slave/controller, priority: 25}
-      - {executable: teleop_channel_node, node: /channel, priority: 28}
       - {executable: teleop_estimator_node, node: /slave/estimator, priority: 0, nice: 5}

@@ -7,6 +7,9 @@
 # DESIGN §2 ("the channel is always its own process"), measured in docs/nodes.md: the graph
 # takes ~30 % of the machine less than with the channel apart. `teleop graph --apart /channel`
 # runs DESIGN §2's three processes; `--layout per-node` one process per node.
+# A process runs its nodes' paced work in the order listed: the channel first in the slave
+# site, so that a delivery due at the slave's tick goes out before the tick's sim step and
+# control period rather than after them (docs/nodes.md, session 11).
 description: "thesis 6.2.5-2 live: 300 ms each way, local force feedback, medium sponge, 1 kHz"
 time: real
 params: [default.params.yaml]
@@ -22,9 +25,9 @@ processes:
   - name: slave
     priority: 30
     nodes:
+      - {executable: teleop_channel_node, node: /channel, priority: 28}
       - {executable: teleop_sim_node, node: /slave/sim}
       - {executable: teleop_slave_node, node: /slave/controller, priority: 25}
-      - {executable: teleop_channel_node, node: /channel, priority: 28}
       - {executable: teleop_estimator_node, node: /slave/estimator, priority: 0, nice: 5}
 # Scenario time 0 (`epoch`) is set on these once the graph is connected.
 start: [/master/sim, /slave/sim]

@@ -111,9 +111,11 @@ class DelayLine(Generic[T]):
                 heapq.heappush(heap, entry)
         return len(delays)
 
-    def pop_due(self, now: float) -> list[T]:
-        """Items due by ``now`` (s), in delivery-time order, each once per scheduled delivery."""
-        limit = now + DUE_TOLERANCE_S
+    def pop_due(self, now: float, early: float = 0.0) -> list[T]:
+        """Items due by ``now`` + ``early`` (s), in delivery-time order, each once per scheduled
+        delivery. With ``measure_pop_time`` the delivered delay is taken at ``now``: an item
+        delivered ``early`` before it is due records a negative delay error."""
+        limit = now + early + DUE_TOLERANCE_S
         fifo = self._fifo
         pending: MutableSequence[_Delivery[T]]
         if fifo:

@@ -206,7 +206,7 @@ class ChannelNode(Node):
         for line in self.lines.values():
             # Awake anyway (a delivery of the other direction): deliver what falls due within
             # the tolerance too, rather than wake up again for it.
-            for route, data in line.pop_due(now + tolerance):
+            for route, data in line.pop_due(now, tolerance):
                 assert route.publisher is not None
                 route.publisher.publish(data)
             due = line.next_due()

@@ -11,7 +11,8 @@ harness's probe. The order is always the same:
 2. nodes are built on that context and added to one `EventsExecutor` (on simulated time
    their clocks share one /clock input, `teleop_runtime.clock`); `spin_once(timeout)`
    first runs the nodes' paced work (`Wake` callbacks: a device period, a channel delivery,
-   the estimator's batch) and then waits for at most the shortest time they ask for;
+   the estimator's batch) and then waits until the earliest moment any of them asks for,
+   each wait counted from that wake's return;
 3. `close`: each node is removed from the executor, the executor shut down, each node
    destroyed, the context shut down — bounded: if it does not finish in `TEARDOWN_LIMIT_S`,
    the process prints that the teardown stalled and exits with `EXIT_TEARDOWN_STALLED`; if
@@ -141,11 +142,16 @@ class Session:
         return self.context.ok() and not self.stop.is_set()
 
     def spin_once(self, timeout: float = IDLE_TIMEOUT_S) -> None:
-        """Run the paced work that is due, then process callbacks for at most the shortest
-        wait any of it (or `timeout`) allows (s)."""
+        """Run the paced work that is due, then process callbacks until the earliest moment
+        any of it (or `timeout`) asks to run again. Each wake's wait counts from its own
+        return: the wakes after it take time too (a relay woken first would otherwise sleep
+        past its due delivery by the sim step that follows it)."""
+        clock = time.monotonic
+        deadline = clock() + timeout
         for wake in self._wakes:
-            timeout = min(timeout, wake())
-        self.executor.spin_once(timeout_sec=max(0.0, timeout))
+            wait = wake()
+            deadline = min(deadline, clock() + wait)
+        self.executor.spin_once(timeout_sec=max(0.0, deadline - clock()))
 
     def spin_for(self, seconds: float) -> None:
         """Spin for `seconds` of wall time; StopRequested when the stop flag is set."""
