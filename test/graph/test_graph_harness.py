@@ -45,17 +45,17 @@ def test_configs_parse_and_bad_configs_are_reported(tmp_path: Path, ros_domain: 
     default = load_config("default")
     assert [[n.node for n in p.nodes] for p in default.processes] == [
         ["/master/sim", "/master/controller"],
-        ["/slave/sim", "/slave/controller", "/channel", "/slave/estimator"]]
+        ["/channel", "/slave/sim", "/slave/controller", "/slave/estimator"]]
     split = default.with_layout("per-node")
     assert [p.name for p in split.processes] == [
-        "master_sim", "master_controller", "slave_sim", "slave_controller", "channel",
+        "master_sim", "master_controller", "channel", "slave_sim", "slave_controller",
         "slave_estimator"]
     assert [p.nodes for p in split.processes] == [(n,) for n in default.nodes]
     assert split.expect["/slave/state"] == (1, 2)  # the estimator's subscription too
     assert split.process("slave_estimator").nice == 5
     apart = default.with_apart("/slave/controller")
     assert [[n.node for n in p.nodes] for p in apart.processes] == [
-        ["/master/sim", "/master/controller"], ["/slave/sim", "/channel", "/slave/estimator"],
+        ["/master/sim", "/master/controller"], ["/channel", "/slave/sim", "/slave/estimator"],
         ["/slave/controller"]]
     assert apart.process("slave_controller").priority == 25
     assert apart.expect["/slave/device/command"] == (1, 1)  # its site's links, over DDS
