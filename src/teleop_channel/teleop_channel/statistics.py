@@ -26,8 +26,8 @@ class ChannelStatistics:
     percentiles of all values) while no more than ``capacity`` deliveries have been recorded.
     Max and mean are exact. A delivery counts as reordered when its send time is older than the
     previous delivery's. The sample lives in two preallocated arrays, so a report
-    (`as_dict`, once a second in the channel node's loop) partitions them in place instead of
-    converting lists: 0.1 ms rather than 1 ms per direction here.
+    (`as_dict`, once a second in the channel node's loop) converts no lists: ~0.2 ms rather
+    than ~1 ms per direction here (warm, full sample).
     """
 
     sent: int
