@@ -2,10 +2,11 @@
 """Cycle rate, jitter and round trips of the CiA 402 CST exchange, client and emulated drive.
 
 By default the emulated drive runs in its own process (`python -m teleop_hardware.emulated_drive`)
-and the client in this one, over python-can `udp_multicast`; `--interface virtual` puts both in
-this process instead. The client plays a controller: on every device state it sends the next
-force command, each a distinct value below the LM2070's Coulomb friction (so the axis stays put
-and no limit interferes), and recognises it when the drive's torque actual echoes it.
+and the client in this one, over `udp_loopback` (`--interface udp_multicast`: python-can's own,
+for comparison); `--interface virtual` puts both in this process instead. The client plays a
+controller: on every device state it sends the next force command, each a distinct value below
+the LM2070's Coulomb friction (so the axis stays put and no limit interferes), and recognises
+it when the drive's torque actual echoes it.
 
 Reported (p50 / p99 / max, ms):
 - cycle period: between the SYNCs that produced consecutive samples (nominal 1/rate);
@@ -13,11 +14,13 @@ Reported (p50 / p99 / max, ms):
 - SYNC→state: SYNC sent until its TPDO2 (position/velocity) is received (the bus round trip);
 - command→state: `command()` called until a state carries that force as torque actual (waits
   for the next SYNC, one drive period in which the force is applied, then the bus round trip).
+And the CPU of the client process and of the drive's (% of one core).
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 import random
 import subprocess
 import sys
@@ -26,8 +29,9 @@ import time
 from collections.abc import Sequence
 
 import numpy as np
+from teleop_bringup.host import process_cpu_seconds
 from teleop_core.samples import JointSample
-from teleop_hardware.bus import DEFAULT_UDP_GROUP, BusConfig
+from teleop_hardware.bus import DEFAULT_UDP_GROUP, UDP_INTERFACES, BusConfig
 from teleop_hardware.cia402 import DriveClient, DriveConfig
 from teleop_hardware.emulated_drive import EmulatedDrive, build_plant
 from teleop_hardware.safety import SafetyLimits
@@ -70,7 +74,7 @@ class Probe:
         client.command(force)
 
 
-def percentiles(values: Sequence[float]) -> str:
+def percentiles(values: Sequence[float] | np.ndarray) -> str:
     """'p50 / p99 / max' of `values` (s) in ms."""
     if len(values) == 0:
         return "no data"
@@ -79,9 +83,9 @@ def percentiles(values: Sequence[float]) -> str:
 
 
 def start_drive_process(bus: BusConfig, node_id: int) -> subprocess.Popen[str]:
-    """The emulated drive as its own process on udp_multicast; waits for its ready line."""
+    """The emulated drive as its own process on `bus`; waits for its ready line."""
     proc = subprocess.Popen(
-        [sys.executable, "-m", "teleop_hardware.emulated_drive", "--interface", "udp_multicast",
+        [sys.executable, "-m", "teleop_hardware.emulated_drive", "--interface", bus.interface,
          "--channel", bus.channel, "--port", str(bus.port), "--node-id", str(node_id)],
         stdout=subprocess.PIPE, text=True,
     )
@@ -95,11 +99,11 @@ def start_drive_process(bus: BusConfig, node_id: int) -> subprocess.Popen[str]:
 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--interface", choices=("udp_multicast", "virtual"),
-                        default="udp_multicast")
+    parser.add_argument("--interface", choices=(*UDP_INTERFACES, "virtual"),
+                        default="udp_loopback")
     parser.add_argument("--channel", default=DEFAULT_UDP_GROUP)
     parser.add_argument("--port", type=int, default=random.randint(20000, 40000),
-                        help="udp_multicast port (random: a bus of its own)")
+                        help="UDP port (random: a bus of its own)")
     parser.add_argument("--node-id", type=int, default=random.randint(2, 127))
     parser.add_argument("--rate", type=float, default=1000.0, help="cycle rate, Hz")
     parser.add_argument("--seconds", type=float, default=10.0, help="measured duration")
@@ -110,7 +114,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     bus = BusConfig(args.interface, args.channel, port=args.port)
     proc = None
     drive = None
-    if args.interface == "udp_multicast":
+    if args.interface in UDP_INTERFACES:
         proc = start_drive_process(bus, args.node_id)
     else:
         drive = EmulatedDrive.on_bus(build_plant(None, 0.01, False, 0), bus,
@@ -132,12 +136,16 @@ def main(argv: Sequence[str] | None = None) -> int:
         cycles0 = client.stats.cycles
         overruns0 = client.stats.overruns
         cpu0, wall0 = time.process_time(), time.monotonic()
+        drive_cpu0 = process_cpu_seconds(proc.pid) if proc is not None else 0.0
         with probe.lock:
             probe.recording = True
         time.sleep(args.seconds)
         with probe.lock:
             probe.recording = False
-        cpu = (time.process_time() - cpu0) / (time.monotonic() - wall0)
+        wall = time.monotonic() - wall0
+        cpu = (time.process_time() - cpu0) / wall
+        drive_cpu = ((process_cpu_seconds(proc.pid) - drive_cpu0) / wall if proc is not None
+                     else math.nan)
         stats = client.stats
         trip = client.trip_reason
         client.disable()
@@ -158,7 +166,8 @@ def main(argv: Sequence[str] | None = None) -> int:
           f"{args.seconds:g} s")
     print(f"  SYNCs sent {cycles}, states received {len(probe.stamps)} "
           f"({cycles / args.seconds:.1f} Hz), overruns {stats.overruns - overruns0}, "
-          f"unanswered {stats.unanswered}, trip {trip}, client process CPU {100 * cpu:.0f} %")
+          f"unanswered {stats.unanswered}, trip {trip}, CPU of the client process "
+          f"{100 * cpu:.0f} %, of the drive process {100 * drive_cpu:.0f} %")
     print("                   p50 /     p99 /     max  (ms)")
     print(f"  cycle period  {percentiles(periods)}")
     print(f"  jitter        {percentiles(np.abs(periods - period))}")

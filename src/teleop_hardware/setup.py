@@ -28,5 +28,6 @@ setup(
             "teleop_emulated_drive = teleop_hardware.emulated_drive:main",
         ],
         "teleop.components": ["teleop_hardware_node = teleop_hardware.node:component"],
+        "can.interface": ["udp_loopback = teleop_hardware.loopback_bus:LoopbackUdpBus"],
     },
 )

@@ -2,7 +2,7 @@
 
 Runs a short scenario through `default` (sim nodes, with the drives' one-period setpoint
 latency: SETPOINT_LATENCY) and through `can` (per site an emulated drive on its own
-udp_multicast port, and a site process composing the `teleop_hardware_node` with its
+udp_loopback port, and a site process composing the `teleop_hardware_node` with its
 controller), both at TEST_RATE_HZ (500 Hz, the `can` config's rate), each recorded by the composed
 recorder; checks that the CAN graph connects, that the loop runs (device samples at about the
 configured rate, every controller served ≥ MIN_CONSUMED of its drive's samples, neither
@@ -109,7 +109,7 @@ class Run:
 
 
 def _isolated(config: GraphConfig) -> tuple[GraphConfig, dict[str, dict[str, Any]]]:
-    """`config` on two fresh udp_multicast ports (so that a `teleop graph --config can` on this
+    """`config` on two fresh udp_loopback ports (so that a `teleop graph --config can` on this
     machine cannot share our buses); the hardware nodes' port overrides."""
     base = random.randint(41000, 42900)
     ports = {"/master": base, "/slave": base + 1}

@@ -1,20 +1,34 @@
-"""`open_network` on udp_multicast: the bus stays on this host (loopback) and still connects."""
+"""The buses between processes of one host: `udp_loopback` (ours) and python-can's
+`udp_multicast` (moved onto loopback by `open_network`)."""
 
+import platform
 import random
 import socket
 import threading
+from collections.abc import Iterator
 
-from teleop_hardware.bus import DEFAULT_UDP_GROUP, LOOPBACK_IPV4, BusConfig, open_network
+import can
+import pytest
+from teleop_hardware.bus import DEFAULT_UDP_GROUP, BusConfig, open_network
+from teleop_hardware.errors import DriveError
+from teleop_hardware.loopback_bus import FRAME, LOOPBACK_IPV4, LoopbackUdpBus
 
 
-def test_udp_multicast_bus_stays_on_loopback_and_connects() -> None:
-    bus = BusConfig("udp_multicast", DEFAULT_UDP_GROUP, port=random.randint(46000, 46999))
+def _port() -> int:
+    return random.randint(46000, 46999)
+
+
+@pytest.mark.parametrize("interface", ["udp_loopback", "udp_multicast"])
+def test_bus_stays_on_loopback_and_connects_two_networks(interface: str) -> None:
+    bus = BusConfig(interface, DEFAULT_UDP_GROUP, port=_port())
     sender, receiver = open_network(bus), open_network(bus)
     try:
         for network in (sender, receiver):
-            sock: socket.socket = network.bus._multicast._socket  # type: ignore[union-attr]
-            interface = sock.getsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_IF, 4)
-            assert socket.inet_ntoa(interface) == LOOPBACK_IPV4
+            raw = network.bus
+            sock: socket.socket = (raw._socket if isinstance(raw, LoopbackUdpBus)
+                                   else raw._multicast._socket)  # type: ignore[union-attr]
+            interface_address = sock.getsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_IF, 4)
+            assert socket.inet_ntoa(interface_address) == LOOPBACK_IPV4
         got = threading.Event()
         frames: list[bytes] = []
 
@@ -30,3 +44,94 @@ def test_udp_multicast_bus_stays_on_loopback_and_connects() -> None:
     finally:
         sender.disconnect()
         receiver.disconnect()
+
+
+@pytest.fixture
+def pair() -> Iterator[tuple[LoopbackUdpBus, LoopbackUdpBus]]:
+    port = _port()
+    a, b = LoopbackUdpBus(DEFAULT_UDP_GROUP, port), LoopbackUdpBus(DEFAULT_UDP_GROUP, port)
+    yield a, b
+    a.shutdown()
+    b.shutdown()
+
+
+def test_udp_loopback_frames_keep_identifier_flags_and_data(
+    pair: tuple[LoopbackUdpBus, LoopbackUdpBus],
+) -> None:
+    a, b = pair
+    sent = [can.Message(arbitration_id=0x80, data=b"", is_extended_id=False),
+            can.Message(arbitration_id=0x1ABCDE, data=b"\xff" * 8, is_extended_id=True),
+            can.Message(arbitration_id=0x601, is_remote_frame=True, dlc=3, is_extended_id=False)]
+    for msg in sent:
+        a.send(msg)
+    got = [b.recv(1.0) for _ in sent]
+    assert all(m is not None for m in got)
+    for s, g in zip(sent, got, strict=True):
+        assert g is not None
+        assert (g.arbitration_id, g.is_extended_id, g.is_remote_frame, g.dlc, bytes(g.data)) == (
+            s.arbitration_id, s.is_extended_id, s.is_remote_frame, s.dlc, bytes(s.data))
+
+
+def test_udp_loopback_drops_its_own_frames(pair: tuple[LoopbackUdpBus, LoopbackUdpBus]) -> None:
+    a, b = pair
+    a.send(can.Message(arbitration_id=0x181, data=b"\x01", is_extended_id=False))
+    assert b.recv(1.0) is not None
+    assert a.recv(0.2) is None  # a socketcan bus's default: no own messages
+
+
+@pytest.mark.skipif(platform.system() != "Linux", reason="socket filters are Linux's")
+def test_udp_loopback_own_frames_stop_in_the_kernel(
+    pair: tuple[LoopbackUdpBus, LoopbackUdpBus],
+) -> None:
+    a, b = pair
+    assert a.filtered
+    a.send(can.Message(arbitration_id=0x181, data=b"\x01", is_extended_id=False))
+    assert b._socket.recv(64)  # the other bus's socket has the datagram
+    a._socket.settimeout(0.2)
+    a._timeout = 0.2
+    with pytest.raises(TimeoutError):  # its own socket never gets it: no wake-up
+        a._socket.recv(64)
+
+
+def test_udp_loopback_groups_on_one_port_stay_apart() -> None:
+    port = _port()
+    a, b = LoopbackUdpBus("239.74.163.2", port), LoopbackUdpBus("239.74.163.3", port)
+    try:
+        a.send(can.Message(arbitration_id=0x181, data=b"\x01", is_extended_id=False))
+        assert b.recv(0.2) is None
+    finally:
+        a.shutdown()
+        b.shutdown()
+
+
+def test_udp_loopback_counts_and_drops_a_malformed_datagram(
+    pair: tuple[LoopbackUdpBus, LoopbackUdpBus],
+) -> None:
+    a, b = pair
+    raw = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    raw.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_IF, socket.inet_aton(LOOPBACK_IPV4))
+    try:
+        port = a._destination[1]
+        raw.sendto(b"\x82\xa1x\x01", (DEFAULT_UDP_GROUP, port))  # e.g. a udp_multicast frame
+        raw.sendto(FRAME.pack(1, 0x181, 0, 9, bytes(8)), (DEFAULT_UDP_GROUP, port))  # DLC 9
+    finally:
+        raw.close()
+    a.send(can.Message(arbitration_id=0x181, data=b"\x07", is_extended_id=False))
+    got = b.recv(1.0)
+    assert got is not None
+    assert bytes(got.data) == b"\x07"
+    assert b.malformed == 2
+
+
+def test_python_can_opens_udp_loopback_by_name() -> None:
+    bus = can.Bus(interface="udp_loopback", channel=DEFAULT_UDP_GROUP, port=_port())
+    try:
+        assert isinstance(bus, LoopbackUdpBus)
+    finally:
+        bus.shutdown()
+
+
+@pytest.mark.parametrize("channel", ["can0", "127.0.0.1"])
+def test_udp_loopback_needs_a_multicast_group(channel: str) -> None:
+    with pytest.raises(DriveError, match="udp_loopback"):
+        open_network(BusConfig("udp_loopback", channel, port=_port()))

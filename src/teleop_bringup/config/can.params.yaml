@@ -18,7 +18,7 @@
   ros__parameters:
     role: master
     autostart: true
-    can.interface: udp_multicast
+    can.interface: udp_loopback
     can.port: 43121
     node_id: 1
     watchdog_periods: 125
@@ -27,7 +27,7 @@
   ros__parameters:
     role: slave
     autostart: true
-    can.interface: udp_multicast
+    can.interface: udp_loopback
     can.port: 43122
     node_id: 1
     watchdog_periods: 125

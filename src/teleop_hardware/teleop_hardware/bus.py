@@ -1,9 +1,11 @@
 """Which CAN bus, and opening it as a canopen network (python-can underneath).
 
 `socketcan` is a real bus (Linux, e.g. channel `can0`); `virtual` connects the buses of one
-process by channel name; `udp_multicast` connects processes on this host. A udp_multicast bus is
-told apart by its UDP *port*: Linux delivers a datagram to every socket bound to the port that
-joined any group, so two groups on one port hear each other, and a sender hears itself.
+process by channel name; `udp_loopback` (ours, `teleop_hardware.loopback_bus`) and python-can's
+`udp_multicast` connect processes on this host, `udp_loopback` at half the CPU per frame. A
+udp_multicast bus is told apart by its UDP *port*: Linux delivers a datagram to every socket
+bound to the port that joined any group, so two groups on one port hear each other, and a
+sender hears itself. A udp_loopback bus is bound to its group, and drops its own frames.
 
 python-can joins an IPv4 group on the interface of the default route and sends there, so every
 frame would also leave the host (TTL 1: onto the local network, where another host on the same
@@ -26,23 +28,25 @@ from can.interfaces.udp_multicast import UdpMulticastBus
 from teleop_core.errors import ConfigError
 
 from teleop_hardware.errors import DriveError
+from teleop_hardware.loopback_bus import LOOPBACK_IPV4, LoopbackUdpBus
 
-INTERFACES = ("udp_multicast", "virtual", "socketcan")
+INTERFACES = ("udp_loopback", "udp_multicast", "virtual", "socketcan")
 """python-can interfaces the hardware package is meant for (a real rig uses socketcan)."""
+UDP_INTERFACES = ("udp_loopback", "udp_multicast")
+"""The interfaces whose bus is a multicast group (`channel`) and a UDP `port`."""
 BITRATES = (125_000, 250_000, 500_000, 1_000_000)
 """CAN bitrates (bit/s) accepted; a real bus must match the drive's."""
 DEFAULT_UDP_GROUP = UdpMulticastBus.DEFAULT_GROUP_IPv4
 DEFAULT_UDP_PORT = 43113
 """python-can's default udp_multicast port."""
 _log = logging.getLogger(__name__)
-LOOPBACK_IPV4 = "127.0.0.1"
 NOTIFIER_CYCLE_S = 0.05
 """Receive-thread poll period of our canopen networks (s): bounds how long disconnect takes."""
 
 
 @dataclass(frozen=True, slots=True)
 class BusConfig:
-    """python-can interface, channel, bitrate (bit/s) and, for udp_multicast, UDP port."""
+    """python-can interface, channel, bitrate (bit/s) and, for the UDP buses, UDP port."""
 
     interface: str = "virtual"
     channel: str = "teleop"
@@ -64,18 +68,21 @@ class BusConfig:
             raise ConfigError(f"can.port {self.port} is not in 1024..65535")
 
     def __str__(self) -> str:
-        port = f":{self.port}" if self.interface == "udp_multicast" else ""
+        port = f":{self.port}" if self.interface in UDP_INTERFACES else ""
         return f"{self.interface}:{self.channel}{port}"
 
 
 def open_network(bus: BusConfig) -> canopen.Network:
     """A connected canopen network on `bus`; DriveError when the bus cannot be opened."""
-    network = canopen.Network()
-    network.NOTIFIER_CYCLE = NOTIFIER_CYCLE_S
     options: dict[str, object] = {"bitrate": bus.bitrate}
-    if bus.interface == "udp_multicast":
+    if bus.interface in UDP_INTERFACES:
         options["port"] = bus.port
     try:
+        if bus.interface == "udp_loopback":  # also without its entry point (a stale install)
+            network = canopen.Network(LoopbackUdpBus(bus.channel, bus.port))
+        else:
+            network = canopen.Network()
+        network.NOTIFIER_CYCLE = NOTIFIER_CYCLE_S
         network.connect(interface=bus.interface, channel=bus.channel, **options)
     except (can.CanError, OSError, ValueError) as exc:
         raise DriveError(f"cannot open CAN bus {bus}: {exc}") from exc

@@ -406,7 +406,7 @@ class DriveClient:
         node.rpdo.save()  # type: ignore[no-untyped-call]
         node.tpdo.save()  # type: ignore[no-untyped-call]
         node.setup_pdos(upload=False)  # type: ignore[no-untyped-call]
-        for pdo in pdo_maps(node.rpdo):  # never receive our own RPDOs (udp_multicast echoes)
+        for pdo in pdo_maps(node.rpdo):  # not our own RPDOs (udp_multicast echoes them)
             cob_id = pdo.cob_id
             if cob_id is not None and pdo.on_message in network.subscribers.get(cob_id, []):
                 network.unsubscribe(cob_id, pdo.on_message)
@@ -622,7 +622,7 @@ class DriveClient:
         """(stamp, send time) of the SYNC the arriving TPDO2 answers; call under the lock.
 
         The drive answers every SYNC in order, so the answer is the oldest outstanding SYNC,
-        also when answers arrive late and in bursts. A lost answer (possible on udp_multicast)
+        also when answers arrive late and in bursts. A lost answer (possible on the UDP buses)
         leaves one SYNC outstanding for good: when SYNCs are left over after every one of
         `RESYNC_AFTER` answers in a row, the oldest is dropped as unanswered.
         """

@@ -68,7 +68,13 @@ from teleop_sim.operators import Delayed, ImpedanceOperator, Load, ScenarioClock
 from teleop_sim.plant import LinearMotor
 from teleop_sim.site import SimulatedDevice
 
-from teleop_hardware.bus import DEFAULT_UDP_GROUP, DEFAULT_UDP_PORT, BusConfig, open_network
+from teleop_hardware.bus import (
+    DEFAULT_UDP_GROUP,
+    DEFAULT_UDP_PORT,
+    INTERFACES,
+    BusConfig,
+    open_network,
+)
 from teleop_hardware.profile import (
     CONTROLWORD,
     CYCLE_PERIOD,
@@ -534,14 +540,15 @@ def main(argv: Sequence[str] | None = None) -> int:
         description="Emulated CiA 402 CST drive (LM2070 simulator) as a CANopen node.",
     )
     parser.add_argument("--node-id", type=int, default=1, help="CANopen node id (1..127)")
-    parser.add_argument("--interface", default="udp_multicast", help="python-can interface")
+    parser.add_argument("--interface", default="udp_loopback", choices=INTERFACES,
+                        help="python-can interface")
     parser.add_argument(
         "--channel", default=DEFAULT_UDP_GROUP,
-        help="bus channel (udp_multicast: multicast group address)",
+        help="bus channel (udp_loopback, udp_multicast: multicast group address)",
     )
     parser.add_argument(
         "--port", type=int, default=DEFAULT_UDP_PORT,
-        help="udp_multicast port: one port per bus (groups on one port hear each other)",
+        help="UDP port of a udp_loopback / udp_multicast bus: one port per bus",
     )
     parser.add_argument("--bitrate", type=int, default=1_000_000)
     load = parser.add_mutually_exclusive_group()

@@ -90,12 +90,12 @@ PARAMETERS: list[Param] = [
           read_only=True, reason="names the messages"),
     Param("autostart", False, "configure and activate at start-up", read_only=True,
           reason="used once at start-up"),
-    Param("can.interface", "udp_multicast", "python-can interface (a real bus: socketcan)",
+    Param("can.interface", "udp_loopback", "python-can interface (a real bus: socketcan)",
           choices=INTERFACES),
-    Param("can.channel", DEFAULT_UDP_GROUP, "bus channel: socketcan can0, udp_multicast a "
-          "multicast group, virtual any name"),
-    Param("can.port", DEFAULT_UDP_PORT, "udp_multicast UDP port: one port per bus (groups "
-          "sharing a port hear each other)", 1024, 65535),
+    Param("can.channel", DEFAULT_UDP_GROUP, "bus channel: socketcan can0, udp_loopback and "
+          "udp_multicast a multicast group, virtual any name"),
+    Param("can.port", DEFAULT_UDP_PORT, "UDP port of a udp_loopback / udp_multicast bus: one "
+          "port per bus (udp_multicast groups sharing a port hear each other)", 1024, 65535),
     Param("can.bitrate", 1_000_000, "CAN bitrate (bit/s): " + ", ".join(map(str, BITRATES)),
           BITRATES[0], BITRATES[-1]),
     Param("node_id", 1, "CANopen node id of the drive", 1, 127),
