@@ -89,7 +89,7 @@ def test_kill_and_restart(tmp_path: Path, ros_domain: int) -> None:
         slave_cmd = obs.joint[topics.SLAVE_DEVICE_COMMAND]
         slave_device = obs.joint[topics.SLAVE_DEVICE_STATE]
         g.start_scenario()
-        g.spin_until(lambda: any(s.effort != 0.0 for s in master_cmd[-50:])
+        g.spin_until(lambda: any(s.effort != 0.0 for s in master_cmd[-50:]) and bool(slave_state)
                      and math.isfinite(slave_state[-1].echo_stamp), 20.0,
                      "the teleoperation to run")
         g.run(0.5)
@@ -119,8 +119,15 @@ def test_kill_and_restart(tmp_path: Path, ros_domain: int) -> None:
         _goes_safe(master_cmd, killed + DELAY_S, lambda s: s.effort == 0.0, "master")
         _goes_safe(slave_device, killed, lambda s: s.effort == 0.0, "slave device",
                    DEVICE_TIMEOUT_S)
+        restarted = time.time()
         g.restart("slave_controller")
-        g.spin_until(lambda: math.isfinite(slave_state[-1].echo_stamp)
+        # Resumed through the restarted controller: a state of its own. The last one seen is
+        # still the killed controller's, and the channel can deliver its states late, on which
+        # the master leaves its safe state for a moment: the test took that for the resume and
+        # stopped the graph ~50 ms after the restart, while the new interpreter was starting
+        # (a SIGINT there ends it with status -2 or 1, `teleop_runtime.launch`).
+        g.spin_until(lambda: slave_state[-1].stamp > restarted
+                     and math.isfinite(slave_state[-1].echo_stamp)
                      and any(s.effort != 0.0 for s in master_cmd[-20:]), RESUME_S,
                      "the slave to resume")
     assert graph.result.status == dict.fromkeys(graph.processes, 0), graph.result.status

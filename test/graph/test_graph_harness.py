@@ -17,7 +17,6 @@ from teleop_bringup.graph import (
     load_config,
     watch,
 )
-from teleop_bringup.processes import PROFILE_VARIABLE
 from teleop_core.bag import bag_info
 from teleop_core.errors import ConfigError
 
@@ -191,20 +190,6 @@ def test_cli_stops_everything_on_sigint(tmp_path: Path, ros_domain: int) -> None
     assert "status:" in out
     assert "did not stop" not in err
     assert _alive_on_domain(ros_domain) == []
-
-
-def test_a_restarted_process_runs_on_udp_unless_the_user_chose_a_profile(
-        tmp_path: Path, ros_domain: int, monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.delenv(PROFILE_VARIABLE, raising=False)
-    graph = Graph(load_config("default"), domain_id=ros_domain, run_dir=tmp_path / "own")
-    assert graph.env[PROFILE_VARIABLE] == str(tmp_path / "own" / "fastdds.xml")
-    assert PROFILE_VARIABLE not in graph.restart_env
-    assert graph.restart_env["FASTDDS_BUILTIN_TRANSPORTS"] == "UDPv4"
-    assert {k: v for k, v in graph.restart_env.items() if k != "FASTDDS_BUILTIN_TRANSPORTS"} \
-        == {k: v for k, v in graph.env.items() if k != PROFILE_VARIABLE}
-    monkeypatch.setenv(PROFILE_VARIABLE, str(tmp_path / "mine.xml"))  # the user's transports
-    graph = Graph(load_config("default"), domain_id=ros_domain, run_dir=tmp_path / "user")
-    assert graph.restart_env == graph.env
 
 
 def test_overrides_file_is_written_once_not_at_every_spawn(

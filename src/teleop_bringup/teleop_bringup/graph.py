@@ -159,14 +159,6 @@ class Graph:
             profile = self.run_dir / "fastdds.xml"
             profile.write_text(FASTDDS_PROFILE, encoding="utf-8")
         self.env = graph_environment(self.domain_id, profile)
-        self.restart_env = self.env if profile is None else {
-            **{k: v for k, v in self.env.items() if k != PROFILE_VARIABLE},
-            "FASTDDS_BUILTIN_TRANSPORTS": "UDPv4"}
-        """The environment of a restarted process: on our own profile, UDP only. A process
-        restarted after a SIGKILL, on shared memory, at times never exchanged a message with
-        its peers (Fast DDS: "Failed init_port fastrtps_port…: open_and_lock_file failed",
-        the killed participant's port state; 2 of 4 `test_faults` runs), on UDP it does
-        (14 of 16, neither failure there at the restart); docs/nodes.md."""
         self.processes: dict[str, ManagedProcess] = {}
         wanted = config.realtime if realtime is None else realtime
         top = max((p.priority for p in config.processes), default=0)
@@ -237,8 +229,8 @@ class Graph:
         assert self.record is not None
         return self.run_dir / "recording" / spec.name
 
-    def _spawn(self, spec: ProcessSpec, env: dict[str, str] | None = None) -> ManagedProcess:
-        env = self.env if env is None else env
+    def _spawn(self, spec: ProcessSpec) -> ManagedProcess:
+        env = self.env
         if self.record is not None and self.recorder == "composed":
             part = self._part(spec)
             if part.exists():  # a restarted process: keep what its first run recorded
@@ -280,10 +272,10 @@ class Graph:
             proc.popen.wait(timeout=SIGINT_TIMEOUT_S)
 
     def restart(self, name: str) -> None:
-        """Start process `name` again (with the graph's epoch if it hosts a start node), in
-        `restart_env`."""
+        """Start process `name` again (with the graph's epoch if it hosts a start node). After
+        a SIGKILL this can fail inside Fast DDS (docs/nodes.md, "The harness")."""
         self._process(name)
-        self._spawn(self.config.process(name), self.restart_env)
+        self._spawn(self.config.process(name))
 
     def _process(self, name: str) -> ManagedProcess:
         proc = self.processes.get(name)
