@@ -20,9 +20,13 @@ percentiles over each node's last 4096 samples) and from the bag:
   between two diagnostics reports of its publisher) and the bag's receive − publish time;
 - period jitter, added latency (remote age − emulated delay), channel delay error: p50/p99.
 
+`--config can` measures the CAN graph instead (the hardware nodes publish the device states,
+the emulated drives are processes of the graph and count in its CPU).
+
 Usage: ``python scripts/bench_graph.py [--seconds 20] [--rounds 1]
 [--layouts composed,channel-apart,per-node]
-[--scheduling normal,fifo] [--json]``. The table in docs/nodes.md comes from this script.
+[--scheduling normal,fifo] [--config default] [--json]``. The table in
+docs/nodes.md comes from this script.
 """
 
 from __future__ import annotations
@@ -38,7 +42,7 @@ from pathlib import Path
 from typing import Any
 
 from teleop_bringup.graph import Graph, load_config, watch
-from teleop_bringup.graph_config import Layout
+from teleop_bringup.graph_config import GraphConfig, Layout
 from teleop_bringup.host import HostMeter, process_cpu_seconds
 from teleop_bringup.processes import realtime_permitted
 from teleop_core.bag import iter_raw
@@ -50,8 +54,11 @@ TARGETS = {"consumed_min": 0.995, "recorded_min": 0.995, "added_latency_p99_max_
 """The issue's targets (fractions; s; % of the machine's 200 %)."""
 DELAY_S = 0.3
 """Emulated delay of the default config, each way."""
+DEVICE_EXECUTABLES = ("teleop_sim_node", "teleop_hardware_node")
+"""The nodes that publish a site's device states."""
 STREAMS = {
-    # topic: (publishing node, its diagnostics key)
+    # topic: (publishing node, its diagnostics key); "/master/sim" and "/slave/sim" stand for
+    # the site's device node (`_device_nodes`)
     "/master/device/state": ("/master/sim", "published /master/device/state"),
     "/master/device/command": ("/master/controller", "published /master/device/command"),
     "/master/slave_command": ("/master/controller", "published /master/slave_command"),
@@ -83,9 +90,28 @@ def _channel_published(status: dict[str, dict[str, str]], topic: str) -> float:
     return math.nan
 
 
-def measure(layout: str, fifo: bool, seconds: float, domain_id: int) -> dict[str, Any]:
-    """Run the graph in `layout` and return the measured numbers."""
-    config = load_config("default")
+def _device_nodes(config: GraphConfig) -> dict[str, str]:
+    """"/master/sim", "/slave/sim" -> the node that publishes that site's device states."""
+    found = {f"/{n.namespace.strip('/')}/sim": n.node for n in config.nodes
+             if n.executable in DEVICE_EXECUTABLES}
+    if set(found) != {"/master/sim", "/slave/sim"}:
+        raise SystemExit(f"bench_graph: config {config.name} has no device node per site")
+    return found
+
+
+def _snapshot(status: dict[str, dict[str, str]], device: dict[str, str]
+              ) -> dict[str, dict[str, str]]:
+    """A copy of the latest diagnostics, each site's device node under "/<site>/sim"."""
+    names = {node: alias for alias, node in device.items()}
+    return {names.get(k, k): dict(v) for k, v in status.items() if k not in device
+            or k in names}
+
+
+def measure(layout: str, fifo: bool, seconds: float, domain_id: int,
+            config_name: str = "default") -> dict[str, Any]:
+    """Run the graph `config_name` in `layout` and return the measured numbers."""
+    config = load_config(config_name)
+    device = _device_nodes(config)
     if layout == "channel-apart":
         config = config.with_apart("/channel")
     bag = Path(tempfile.mkdtemp(prefix="teleop-bench-")) / "bag"
@@ -99,7 +125,7 @@ def measure(layout: str, fifo: bool, seconds: float, domain_id: int) -> dict[str
         g.run(SETTLE_S)
         g.trigger("/channel/reset_statistics")
         g.run(1.1)
-        start = {k: dict(v) for k, v in status.items()}
+        start = _snapshot(status, device)
         marks.append((time.time(), start))
         pids = {name: p.pid for name, p in g.processes.items() if p.pid is not None}
         cpu0 = {name: process_cpu_seconds(pid) for name, pid in pids.items()}
@@ -112,10 +138,11 @@ def measure(layout: str, fifo: bool, seconds: float, domain_id: int) -> dict[str
         cpu = {name: 100.0 * (process_cpu_seconds(pid) - cpu0[name]) / wall
                for name, pid in pids.items()}
         cpu["harness"] = 100.0 * (_self_cpu() - self0) / wall
-        end = {k: dict(v) for k, v in status.items()}
+        end = _snapshot(status, device)
         marks.append((time.time(), end))
         g.run(0.5)
-    out: dict[str, Any] = {"layout": layout, "realtime": realtime_used, "seconds": wall,
+    out: dict[str, Any] = {"config": config.name, "layout": layout, "realtime": realtime_used,
+                           "seconds": wall,
                            "cpu_percent": cpu, "cpu_total_percent": sum(cpu.values()),
                            "steal_percent": load.steal_percent if load else math.nan}
     a, b = start, end
@@ -182,6 +209,14 @@ def _ms(x: float) -> str:
     return f"{x * 1e3:.2f} ms"
 
 
+def _layout(m: dict[str, Any]) -> str:
+    return m["layout"] if m["config"] == "default" else f"{m['config']} {m['layout']}"
+
+
+def _scheduling(m: dict[str, Any]) -> str:
+    return "SCHED_FIFO" if m["realtime"] else "normal"
+
+
 def report(runs: list[dict[str, Any]]) -> str:
     """One table row per run, and the targets."""
     lines = ["| layout | scheduling | CPU total (% of 200) | host steal | per process | "
@@ -199,7 +234,7 @@ def report(runs: list[dict[str, Any]]) -> str:
         error = max(m[f"channel_{d}"]["delay_error_p99_s"] for d in ("forward", "backward"))
         error50 = max(m[f"channel_{d}"]["delay_error_p50_s"] for d in ("forward", "backward"))
         lines.append(
-            f"| {m['layout']} | {'SCHED_FIFO' if m['realtime'] else 'normal'} | "
+            f"| {_layout(m)} | {_scheduling(m)} | "
             f"{m['cpu_total_percent']:.0f} | {m['steal_percent']:.0f} | {per} | "
             f"{100 * consumed:.2f} % | "
             f"{100 * recorded:.2f} % | {_ms(jitter50)} / {_ms(jitter)} | "
@@ -211,7 +246,7 @@ def report(runs: list[dict[str, Any]]) -> str:
     for m in runs:
         worst = min(m["consumed"], key=m["consumed"].__getitem__)
         worst_rec = min(m["recorded"], key=m["recorded"].__getitem__)
-        lines.append(f"  {m['layout']:13s} {'fifo' if m['realtime'] else 'normal':6s}: least "
+        lines.append(f"  {_layout(m):13s} {_scheduling(m)}: least "
                      f"consumed {worst} {100 * m['consumed'][worst]:.2f} %, least recorded "
                      f"{worst_rec} {100 * m['recorded'][worst_rec]:.2f} %, bag receive − "
                      f"publish p99 {_ms(m['record_latency_p99_s'])}, safe transitions "
@@ -226,6 +261,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--rounds", type=int, default=1)
     parser.add_argument("--layouts", default="composed,channel-apart,per-node")
     parser.add_argument("--scheduling", default="normal,fifo")
+    parser.add_argument("--config", default="default",
+                        help="graph config: default, can, or a file with the same sites")
     parser.add_argument("--domain-id", type=int, default=90)
     parser.add_argument("--json", action="store_true", help="print the numbers as JSON")
     args = parser.parse_args(argv)
@@ -238,7 +275,7 @@ def main(argv: list[str] | None = None) -> int:
     for _ in range(args.rounds):
         for fifo in schedules:
             for layout in args.layouts.split(","):
-                runs.append(measure(layout, fifo, args.seconds, args.domain_id))
+                runs.append(measure(layout, fifo, args.seconds, args.domain_id, args.config))
                 print(report(runs[-1:]).splitlines()[2], file=sys.stderr, flush=True)
     print(json.dumps(runs, indent=2) if args.json else report(runs))
     return 0
