@@ -101,7 +101,8 @@ def _device_nodes(config: GraphConfig) -> dict[str, str]:
 
 def _snapshot(status: dict[str, dict[str, str]], device: dict[str, str]
               ) -> dict[str, dict[str, str]]:
-    """A copy of the latest diagnostics, each site's device node under "/<site>/sim"."""
+    """A copy of the latest diagnostics, each site's device node under "/<site>/sim" (a node
+    that only bears that name, such as the CAN graph's emulated drives, is left out)."""
     names = {node: alias for alias, node in device.items()}
     return {names.get(k, k): dict(v) for k, v in status.items() if k not in device
             or k in names}

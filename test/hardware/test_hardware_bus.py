@@ -6,6 +6,7 @@ import random
 import socket
 import threading
 from collections.abc import Iterator
+from contextlib import contextmanager
 
 import can
 import pytest
@@ -46,17 +47,26 @@ def test_bus_stays_on_loopback_and_connects_two_networks(interface: str) -> None
         receiver.disconnect()
 
 
-@pytest.fixture
-def pair() -> Iterator[tuple[LoopbackUdpBus, LoopbackUdpBus]]:
+@contextmanager
+def _buses(*groups: str) -> Iterator[tuple[LoopbackUdpBus, ...]]:
+    """A udp_loopback bus on each of `groups`, all on one fresh port; shut down after."""
     port = _port()
-    a, b = LoopbackUdpBus(DEFAULT_UDP_GROUP, port), LoopbackUdpBus(DEFAULT_UDP_GROUP, port)
-    yield a, b
-    a.shutdown()
-    b.shutdown()
+    buses = tuple(LoopbackUdpBus(group, port) for group in groups)
+    try:
+        yield buses
+    finally:
+        for bus in buses:
+            bus.shutdown()
+
+
+@pytest.fixture
+def pair() -> Iterator[tuple[LoopbackUdpBus, ...]]:
+    with _buses(DEFAULT_UDP_GROUP, DEFAULT_UDP_GROUP) as buses:
+        yield buses
 
 
 def test_udp_loopback_frames_keep_identifier_flags_and_data(
-    pair: tuple[LoopbackUdpBus, LoopbackUdpBus],
+    pair: tuple[LoopbackUdpBus, ...],
 ) -> None:
     a, b = pair
     sent = [can.Message(arbitration_id=0x80, data=b"", is_extended_id=False),
@@ -72,7 +82,7 @@ def test_udp_loopback_frames_keep_identifier_flags_and_data(
             s.arbitration_id, s.is_extended_id, s.is_remote_frame, s.dlc, bytes(s.data))
 
 
-def test_udp_loopback_drops_its_own_frames(pair: tuple[LoopbackUdpBus, LoopbackUdpBus]) -> None:
+def test_udp_loopback_drops_its_own_frames(pair: tuple[LoopbackUdpBus, ...]) -> None:
     a, b = pair
     a.send(can.Message(arbitration_id=0x181, data=b"\x01", is_extended_id=False))
     assert b.recv(1.0) is not None
@@ -81,7 +91,7 @@ def test_udp_loopback_drops_its_own_frames(pair: tuple[LoopbackUdpBus, LoopbackU
 
 @pytest.mark.skipif(platform.system() != "Linux", reason="socket filters are Linux's")
 def test_udp_loopback_own_frames_stop_in_the_kernel(
-    pair: tuple[LoopbackUdpBus, LoopbackUdpBus],
+    pair: tuple[LoopbackUdpBus, ...],
 ) -> None:
     a, b = pair
     assert a.filtered
@@ -94,18 +104,13 @@ def test_udp_loopback_own_frames_stop_in_the_kernel(
 
 
 def test_udp_loopback_groups_on_one_port_stay_apart() -> None:
-    port = _port()
-    a, b = LoopbackUdpBus("239.74.163.2", port), LoopbackUdpBus("239.74.163.3", port)
-    try:
+    with _buses("239.74.163.2", "239.74.163.3") as (a, b):
         a.send(can.Message(arbitration_id=0x181, data=b"\x01", is_extended_id=False))
         assert b.recv(0.2) is None
-    finally:
-        a.shutdown()
-        b.shutdown()
 
 
 def test_udp_loopback_counts_and_drops_a_malformed_datagram(
-    pair: tuple[LoopbackUdpBus, LoopbackUdpBus],
+    pair: tuple[LoopbackUdpBus, ...],
 ) -> None:
     a, b = pair
     raw = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
