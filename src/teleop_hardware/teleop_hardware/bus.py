@@ -3,10 +3,10 @@
 `socketcan` is a real bus (Linux, e.g. channel `can0`); `virtual` connects the buses of one
 process by channel name; `udp_loopback` (ours, `teleop_hardware.loopback_bus`) and python-can's
 `udp_multicast` connect processes on this host, `udp_loopback` at a third less CPU per process
-on the bus (docs/hardware.md, "Session 12"). A
-udp_multicast bus is told apart by its UDP *port*: Linux delivers a datagram to every socket
-bound to the port that joined any group, so two groups on one port hear each other, and a
-sender hears itself. A udp_loopback bus is bound to its group, and drops its own frames.
+on the bus (docs/hardware.md, "Session 12"). A udp_multicast bus is told apart by its UDP
+*port*: Linux delivers a datagram to every socket bound to the port that joined any group, so
+two groups on one port hear each other, and a sender hears itself. A udp_loopback bus is bound
+to its group, and drops its own frames.
 
 python-can joins an IPv4 group on the interface of the default route and sends there, so every
 frame would also leave the host (TTL 1: onto the local network, where another host on the same

@@ -2,14 +2,14 @@
 
 python-can's `udp_multicast` does the same with a msgpack dictionary per frame, a `select` and
 a `recvmsg` per receive, and every sender hearing its own frames, which at 1 kHz and four
-frames a period (RPDO1, SYNC, TPDO1, TPDO2) per bus is much of what the emulated drives and
-the CANopen masters cost (docs/hardware.md, "Full graph through CAN"). This bus packs a frame into one fixed 18-byte struct, receives with
-a blocking `recv` under the socket timeout, and never sees its own frames (a real bus's
-socketcan default): a socket filter (classic BPF, `SO_ATTACH_FILTER`) drops them in the kernel,
-so they wake no receive thread, and where that is not available the receive drops them before
-building a `can.Message`. The IPv4 multicast group is joined and sent on the loopback
-interface only, the socket bound to the group, so nothing leaves the host and two groups on
-one port stay apart.
+frames a period (RPDO1, SYNC, TPDO1, TPDO2) per bus is much of what the emulated drives and the
+CANopen masters cost (docs/hardware.md, "Full graph through CAN"). This bus packs a frame into
+one fixed 18-byte struct, receives with a blocking `recv` under the socket timeout, and never
+sees its own frames (a real bus's socketcan default): a socket filter (classic BPF,
+`SO_ATTACH_FILTER`) drops them in the kernel, so they wake no receive thread, and where that is
+not available the receive drops them before building a `can.Message`. The IPv4 multicast group
+is joined and sent on the loopback interface only, the socket bound to the group, so nothing
+leaves the host and two groups on one port stay apart.
 
 Wire format (little-endian): sender token u32 (random per bus instance, to drop its own
 frames), CAN identifier u32, flags u8 (`EXTENDED`, `REMOTE`, `ERROR`), DLC u8, 8 data bytes.
