@@ -10,9 +10,9 @@ from contextlib import contextmanager
 
 import can
 import pytest
-from teleop_hardware.bus import DEFAULT_UDP_GROUP, BusConfig, open_network
+from teleop_hardware.bus import DEFAULT_UDP_GROUP, BusConfig, open_network, send_frames
 from teleop_hardware.errors import DriveError
-from teleop_hardware.loopback_bus import FRAME, LOOPBACK_IPV4, LoopbackUdpBus
+from teleop_hardware.loopback_bus import FRAME, LOOPBACK_IPV4, MAX_BURST, LoopbackUdpBus
 
 
 def _port() -> int:
@@ -126,6 +126,67 @@ def test_udp_loopback_counts_and_drops_a_malformed_datagram(
     assert got is not None
     assert bytes(got.data) == b"\x07"
     assert b.malformed == 2
+
+
+def test_udp_loopback_burst_is_one_datagram_received_frame_by_frame(
+    pair: tuple[LoopbackUdpBus, ...],
+) -> None:
+    a, b = pair
+    sent = [can.Message(arbitration_id=0x200 + i, data=bytes([i] * i), is_extended_id=False)
+            for i in range(MAX_BURST)]
+    a.send_burst(sent)
+    assert len(b._socket.recv(1024)) == MAX_BURST * FRAME.size  # one datagram
+    a.send_burst(sent)
+    got = [b.recv(1.0) for _ in sent]
+    assert [(m.arbitration_id, bytes(m.data)) for m in got if m is not None] == [
+        (m.arbitration_id, bytes(m.data)) for m in sent]
+    assert b.recv(0.1) is None
+    with pytest.raises(ValueError, match="1 to 8 frames"):
+        a.send_burst(sent * 2)
+    with pytest.raises(ValueError, match="1 to 8 frames"):
+        a.send_burst([])
+
+
+def test_udp_loopback_burst_drops_a_bad_frame_alone(pair: tuple[LoopbackUdpBus, ...]) -> None:
+    a, b = pair
+    raw = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    raw.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_IF, socket.inet_aton(LOOPBACK_IPV4))
+    try:
+        port = a._destination[1]
+        good = FRAME.pack(1, 0x181, 0, 1, b"\x05" + bytes(7))
+        raw.sendto(good + FRAME.pack(1, 0x281, 0, 9, bytes(8)) + good, (DEFAULT_UDP_GROUP, port))
+        raw.sendto(good + b"\x00", (DEFAULT_UDP_GROUP, port))  # not a whole number of frames
+    finally:
+        raw.close()
+    got = [b.recv(1.0), b.recv(1.0)]
+    assert [bytes(m.data) for m in got if m is not None] == [b"\x05", b"\x05"]
+    assert b.recv(0.2) is None
+    assert b.malformed == 2
+
+
+@pytest.mark.parametrize("interface", ["udp_loopback", "virtual"])
+def test_send_frames_keeps_their_order_on_any_bus(interface: str) -> None:
+    bus = BusConfig(interface, DEFAULT_UDP_GROUP if interface != "virtual" else "frames",
+                    port=_port())
+    sender, receiver = open_network(bus), open_network(bus)
+    try:
+        got: list[tuple[int, bytes]] = []
+        done = threading.Event()
+
+        def on_frame(can_id: int, data: bytearray, timestamp: float) -> None:
+            del timestamp
+            got.append((can_id, bytes(data)))
+            if len(got) == 2:
+                done.set()
+
+        for can_id in (0x201, 0x80):
+            receiver.subscribe(can_id, on_frame)
+        send_frames(sender, ((0x201, b"\x0f\x00\x2c\x02"), (0x80, b"")))
+        assert done.wait(2.0)
+        assert got == [(0x201, b"\x0f\x00\x2c\x02"), (0x80, b"")]
+    finally:
+        sender.disconnect()
+        receiver.disconnect()
 
 
 def test_python_can_opens_udp_loopback_by_name() -> None:

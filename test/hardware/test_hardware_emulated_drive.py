@@ -125,6 +125,72 @@ def test_constant_force_from_rest_matches_the_analytic_response(rig: Rig) -> Non
     assert DriveState(rig.drive.state) is DriveState.OPERATION_ENABLED
 
 
+def _map_rpdo1(rig: Rig, trans_type: int) -> PdoMap:
+    """RPDO1 = controlword + target torque (the client's CST layout), then NMT start again."""
+    rig.node.rpdo.read()
+    rpdo = rig.node.rpdo[1]
+    rpdo.clear()
+    rpdo.add_variable(0x6040)
+    rpdo.add_variable(0x6071)
+    rpdo.cob_id = 0x201
+    rpdo.trans_type = trans_type
+    rpdo.enabled = True
+    rpdo.save()
+    rig.node.nmt.state = "OPERATIONAL"  # the drive reads the mapping at NMT start
+    rig.node.sdo[0x1006].raw = 1000  # an SDO round trip: the NMT command was processed
+    return rpdo
+
+
+def _send_rpdo(rpdo: PdoMap, controlword: int, torque: int) -> None:
+    for var in rpdo.map:
+        var.raw = controlword if var.index == 0x6040 else torque
+    rpdo.transmit()
+
+
+def test_a_synchronous_rpdo_is_applied_at_the_next_sync(rig: Rig) -> None:
+    """Setpoint latency 1: taken at SYNC k, applied over [t_k, t_k+1], reported at k+1."""
+    rig.enable()
+    rpdo = _map_rpdo1(rig, trans_type=1)
+    _send_rpdo(rpdo, CW_ENABLE_OPERATION, 556)
+    rig.node.sdo[0x1006].raw = 1000  # the RPDO has arrived: it waits for the SYNC
+    assert rig.drive.object_value(0x6071) == 0
+    rig.sync()
+    assert rig.node.tpdo[1].map[1].raw == 0  # latched before the RPDO is applied
+    assert rig.node.sdo[0x6071].raw == 556
+    rig.sync()
+    assert rig.node.tpdo[1].map[1].raw == 556
+    assert rig.drive.setpoint.upcoming == 556
+
+
+def test_an_event_driven_rpdo_is_applied_on_arrival(rig: Rig) -> None:
+    rig.enable()
+    rpdo = _map_rpdo1(rig, trans_type=255)
+    _send_rpdo(rpdo, CW_SHUTDOWN, 0)
+    rig.node.sdo[0x1006].raw = 1000  # the RPDO has arrived, no SYNC in between
+    assert rig.drive.state is DriveState.READY_TO_SWITCH_ON
+
+
+def test_a_short_rpdo_is_dropped(rig: Rig, caplog: pytest.LogCaptureFixture) -> None:
+    rig.enable()
+    _map_rpdo1(rig, trans_type=1)
+    rig.network.send_message(0x201, b"\x0f\x00\x2c")  # 3 of the mapping's 4 bytes
+    rig.sync(2)
+    assert rig.node.tpdo[1].map[1].raw == 0
+    assert rig.drive.state is DriveState.OPERATION_ENABLED
+    assert "RPDO 0x201 of 3 bytes dropped" in caplog.text
+
+
+def test_sdo_reads_the_values_of_the_latest_sync(rig: Rig) -> None:
+    rig.enable()
+    rig.node.sdo[0x6071].raw = 556
+    rig.sync(20)
+    tpdo1, tpdo2 = rig.node.tpdo[1], rig.node.tpdo[2]
+    assert rig.node.sdo[0x6064].raw == tpdo2.map[0].raw != 0
+    assert rig.node.sdo[0x606C].raw == tpdo2.map[1].raw
+    assert rig.node.sdo[0x6077].raw == tpdo1.map[1].raw == 556
+    assert rig.node.sdo[0x6041].raw == tpdo1.map[0].raw
+
+
 def test_max_torque_clamps_and_flags_internal_limit(rig: Rig) -> None:
     rig.enable()
     rig.node.sdo[0x6072].raw = 500

@@ -13,6 +13,10 @@ frame would also leave the host (TTL 1: onto the local network, where another ho
 group and port hears it) and, on a virtual machine, cost an exit to the hypervisor per frame.
 `open_network` moves an IPv4 udp_multicast bus onto the loopback interface: joined there only,
 sent there only (`pin_to_loopback`).
+
+`send_frames` sends frames a node puts on the bus back to back (a SYNC and its RPDO, the TPDOs
+of one SYNC): one datagram on `udp_loopback` (`LoopbackUdpBus.send_burst`), one after the
+other on any other bus.
 """
 
 from __future__ import annotations
@@ -21,6 +25,7 @@ import errno
 import logging
 import socket
 import struct
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import can
@@ -118,3 +123,20 @@ def pin_to_loopback(bus: can.BusABC | None) -> bool:
         sock.setsockopt(socket.IPPROTO_IP, socket.IP_DROP_MEMBERSHIP, group + any_interface)
     sock.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_IF, loopback)
     return True
+
+
+def send_frames(network: canopen.Network, frames: Sequence[tuple[int, bytes]]) -> None:
+    """Send `frames` ((CAN id, data), standard ids) in order, as `Network.send_message` sends
+    one: under the network's send lock, then `Network.check` (the receive thread's error)."""
+    bus = network.bus
+    if bus is None:
+        raise RuntimeError("Not connected to CAN bus")
+    msgs = [can.Message(is_extended_id=False, arbitration_id=can_id, data=data)
+            for can_id, data in frames]
+    with network.send_lock:
+        if isinstance(bus, LoopbackUdpBus):
+            bus.send_burst(msgs)
+        else:
+            for msg in msgs:
+                bus.send(msg)
+    network.check()

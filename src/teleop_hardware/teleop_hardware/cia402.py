@@ -28,7 +28,6 @@ controlword; an EMCY or a FAULT statusword trips it too and writes disable volta
 from __future__ import annotations
 
 import math
-import struct
 import threading
 import time
 from collections import deque
@@ -41,13 +40,12 @@ import canopen
 from canopen import SdoAbortedError, SdoCommunicationError
 from canopen.emcy import EmcyError
 from canopen.nmt import NmtError
-from canopen.objectdictionary import ODVariable
 from canopen.pdo import PdoMap, PdoVariable
 from canopen.profiles.p402 import BaseNode402
 from teleop_core.errors import ConfigError
 from teleop_core.samples import JointSample
 
-from teleop_hardware.bus import BusConfig, open_network
+from teleop_hardware.bus import BusConfig, open_network, send_frames
 from teleop_hardware.errors import DriveError
 from teleop_hardware.profile import (
     CONTROLWORD,
@@ -67,13 +65,16 @@ from teleop_hardware.profile import (
     POSITION_ACTUAL,
     STATUSWORD,
     SUPPORTED_DRIVE_MODES,
+    SYNC_ID,
     TARGET_TORQUE,
     TORQUE_ACTUAL,
     VELOCITY_ACTUAL,
     DriveState,
     Identity,
     decode_statusword,
+    pdo_layout,
     pdo_maps,
+    pdo_variable_struct,
 )
 from teleop_hardware.safety import SafetyLimits, SafetySupervisor, Trip
 from teleop_hardware.scaling import DriveScaling
@@ -152,42 +153,28 @@ class CycleStats:
     """SYNCs taken as unanswered (a TPDO2 lost on the way)."""
 
 
-def _packer(var: PdoVariable) -> struct.Struct:
-    """The struct of one PDO variable (DriveError unless whole bytes at a byte boundary)."""
-    data_type = var.od.data_type
-    packer = None if data_type is None else ODVariable.STRUCT_TYPES.get(data_type)
-    if packer is None or var.offset is None or var.offset % 8 or var.length != 8 * packer.size:
-        raise DriveError(f"PDO variable 0x{var.index:04X} is not byte-aligned")
-    return packer
-
-
-def _layout(pdo: PdoMap) -> struct.Struct:
-    """The struct of a PDO's data: its byte-aligned variables back to back."""
-    return struct.Struct("<" + "".join(_packer(var).format.lstrip("<") for var in pdo.map))
-
-
 class _Process:
     """The cyclic exchange set up by `configure`: PDO maps and the structs of their data.
 
-    The hot path packs and unpacks the PDO data with these structs instead of canopen's
-    per-variable accessors (bit arithmetic and a debug-log formatting per access).
+    The hot path packs and unpacks the PDO data with these structs (`profile.pdo_layout`).
     """
 
-    __slots__ = ("controlword", "motion", "rpdo", "rpdo_cob_id", "status", "torque",
-                 "torque_offset")
+    __slots__ = ("controlword", "motion", "motion_cob_id", "rpdo", "rpdo_cob_id", "status",
+                 "torque", "torque_offset")
 
     def __init__(self, rpdo: PdoMap, tpdo1: PdoMap, tpdo2: PdoMap) -> None:
-        if rpdo.cob_id is None:
-            raise DriveError("RPDO1 has no COB-ID")
+        if rpdo.cob_id is None or tpdo2.cob_id is None:
+            raise DriveError("a PDO of the CST layout has no COB-ID")
         self.rpdo = rpdo
         self.rpdo_cob_id: int = rpdo.cob_id
+        self.motion_cob_id: int = tpdo2.cob_id
         self.controlword: PdoVariable = rpdo.map[0]
         target = rpdo.map[1]
-        self.torque = _packer(target)
+        self.torque = pdo_variable_struct(target)
         self.torque_offset = (target.offset or 0) // 8
-        self.status = _layout(tpdo1)
+        self.status = pdo_layout(tpdo1)
         """statusword, torque actual"""
-        self.motion = _layout(tpdo2)
+        self.motion = pdo_layout(tpdo2)
         """position actual, velocity actual"""
 
 
@@ -406,17 +393,19 @@ class DriveClient:
         node.rpdo.save()  # type: ignore[no-untyped-call]
         node.tpdo.save()  # type: ignore[no-untyped-call]
         node.setup_pdos(upload=False)  # type: ignore[no-untyped-call]
-        for pdo in pdo_maps(node.rpdo):  # not our own RPDOs (udp_multicast echoes them)
+        # Not our own RPDOs (udp_multicast echoes them), and TPDO2 straight to `_on_motion`.
+        # TPDO1 stays with canopen's PdoMap, whose reception BaseNode402's state changes wait
+        # for; BaseNode402 decodes every variable of its TPDOs into `tpdo_values` on each
+        # reception, and of those only uses the statusword, which `_on_status` stores.
+        for pdo in [*pdo_maps(node.rpdo), node.tpdo[2]]:
             cob_id = pdo.cob_id
             if cob_id is not None and pdo.on_message in network.subscribers.get(cob_id, []):
                 network.unsubscribe(cob_id, pdo.on_message)
         process = _Process(node.rpdo[1], node.tpdo[1], node.tpdo[2])
-        # BaseNode402 decodes every variable of every TPDO into `tpdo_values` on each
-        # reception; of those it only uses the statusword, which `_on_status` stores.
-        for tpdo in (node.tpdo[1], node.tpdo[2]):
-            tpdo.callbacks.remove(node.on_TPDOs_update_callback)
-        node.tpdo[1].add_callback(self._on_status)
-        node.tpdo[2].add_callback(self._on_motion)
+        status = node.tpdo[1]
+        status.callbacks.remove(node.on_TPDOs_update_callback)
+        status.add_callback(self._on_status)
+        network.subscribe(process.motion_cob_id, self._on_motion)
         return process
 
     def enable(self, timeout_s: float = 2.0) -> None:
@@ -568,10 +557,9 @@ class DriveClient:
                 data = rpdo.data  # controlword bytes as BaseNode402 / the trip reaction wrote
                 process.torque.pack_into(data, process.torque_offset,
                                          scaling.n_to_permille(force))
-                network.send_message(cob_id, bytes(data))
-                with self._lock:
+                with self._lock:  # before the SYNC goes out: its answer finds it
                     self._outstanding.append((self._stamp_clock(), clock()))
-                network.sync.transmit()
+                send_frames(network, ((cob_id, bytes(data)), (SYNC_ID, b"")))
                 failed = False
             except _BUS_ERRORS as exc:
                 if not failed:
@@ -587,8 +575,9 @@ class DriveClient:
     # -- bus callbacks (receive thread) ---------------------------------------------------
 
     def _on_status(self, pdo: PdoMap) -> None:
+        """TPDO1: statusword and torque actual."""
         process, node = self._process, self._node
-        if process is None or node is None:
+        if process is None or node is None or len(pdo.data) != process.status.size:
             return
         word, torque = process.status.unpack(pdo.data)
         node.tpdo_values[STATUSWORD] = word
@@ -597,11 +586,13 @@ class DriveClient:
         if decode_statusword(word) in (DriveState.FAULT, DriveState.FAULT_REACTION_ACTIVE):
             self._fault("statusword reports FAULT")
 
-    def _on_motion(self, pdo: PdoMap) -> None:
+    def _on_motion(self, can_id: int, data: bytearray, timestamp: float) -> None:
+        """TPDO2: position and velocity actual; the sample of the SYNC it answers."""
+        del can_id, timestamp
         process = self._process
-        if process is None:
+        if process is None or len(data) != process.motion.size:
             return
-        counts, units = process.motion.unpack(pdo.data)
+        counts, units = process.motion.unpack(data)
         scaling = self._config.scaling
         position = scaling.counts_to_m(counts)
         velocity = scaling.velocity_to_m_s(units)

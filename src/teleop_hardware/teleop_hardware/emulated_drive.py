@@ -7,7 +7,8 @@ the PDO mapping the master configures (read when NMT enters OPERATIONAL). On eac
 NMT OPERATIONAL, it does what a drive does at its synchronisation point:
 
 1. latch the actual values of time t_k and send the synchronous TPDOs: statusword,
-   position (counts), velocity (velocity units), torque actual (per mille of 0x6076);
+   position (counts), velocity (velocity units), torque actual (per mille of 0x6076), the
+   TPDOs of one SYNC back to back (`bus.send_frames`: one datagram on `udp_loopback`);
 2. apply the synchronous RPDOs received since the previous SYNC (controlword, target torque);
 3. advance the plant by the SYNC period T (0x1006, µs) holding the force
    F = sat(target torque, ±max torque 0x6072) · F_r / 1000 in OPERATION ENABLED, else 0 —
@@ -33,6 +34,14 @@ go out before that integration. What the drive does differently from the sim nod
   machine (OPERATION ENABLED, CST mode) and clamped to 0x6072 when it is applied, not when it
   arrives; an NMT reset node forgets it (the EDS default 0).
 
+The PDOs take a short path, as the client's do: the mapping the master configured is read at
+NMT start into one struct per PDO (`profile.pdo_layout`); the drive subscribes to its RPDOs
+itself and applies them at the SYNC from that struct, and sends its TPDOs packed from integers
+it keeps for the actual values (served to SDO uploads by a read callback, never stored) and
+for the objects each SYNC reads (`_CACHED`, kept up to date on every write and reset). That
+is what makes the emulation cheap enough for 1 kHz: canopen's per-variable accessors cost
+about 0.2 ms of CPU a SYNC here (docs/hardware.md, "Session 13").
+
 Quick stop (QUICK STOP ACTIVE) removes the torque at once and stays there (option code 6
 with an instant ramp). `inject_fault` raises an EMCY and enters FAULT; a rising edge of
 controlword bit 7 resets it (EMCY "error reset"). `stop_heartbeat` silences the heartbeat.
@@ -46,11 +55,14 @@ publishes the ground truth its plant owns (`/master/sim/operator_force` with `--
 from __future__ import annotations
 
 import argparse
+import logging
 import math
 import signal
+import struct
 import sys
 import threading
 from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
 from types import FrameType, TracebackType
 from typing import Protocol
 
@@ -58,7 +70,6 @@ import canopen
 import numpy as np
 from canopen import SdoAbortedError
 from canopen.objectdictionary import ODVariable
-from canopen.pdo import PdoMap
 from teleop_core.errors import ConfigError, TeleopError
 from teleop_core.samples import JointSample
 from teleop_sim.device_behaviour import DeviceBehaviour
@@ -74,6 +85,7 @@ from teleop_hardware.bus import (
     INTERFACES,
     BusConfig,
     open_network,
+    send_frames,
 )
 from teleop_hardware.profile import (
     CONTROLWORD,
@@ -89,25 +101,53 @@ from teleop_hardware.profile import (
     POSITION_ACTUAL,
     STATUSWORD,
     SW_INTERNAL_LIMIT,
+    SYNC_ID,
     TARGET_TORQUE,
     TORQUE_ACTUAL,
     VELOCITY_ACTUAL,
     DriveFault,
     DriveState,
+    pdo_layout,
     pdo_maps,
     statusword,
     transition,
 )
 from teleop_hardware.scaling import INT16_MAX, DriveScaling
 
-SYNC_ID = 0x80
-"""COB-ID of SYNC (0x1005 default; the emulation does not support changing it)."""
 NMT_START, NMT_RESET_NODE, NMT_RESET_COMMUNICATION, NMT_PRE_OPERATIONAL = 1, 129, 130, 128
 _ABORT_VALUE_RANGE = 0x06090030
 REFERENCES = ("sinusoid", "cosine")
 """Operator references: A sin(2πft), or A(1 − cos 2πft) from rest (`teleop_sim_node`'s)."""
 SyncHook = Callable[[float], None]
 """Called at each SYNC in NMT OPERATIONAL, before the drive latches: the SYNC's timestamp (s)."""
+_ACTUALS = (STATUSWORD, POSITION_ACTUAL, VELOCITY_ACTUAL, TORQUE_ACTUAL)
+"""Latched at each SYNC into integers, served from them (`EmulatedDrive._on_read`)."""
+_CACHED = (CYCLE_PERIOD, MAX_TORQUE, MODES_OF_OPERATION_DISPLAY, MOTOR_RATED_TORQUE)
+"""Read at each SYNC: kept as integers beside the object store."""
+_WRITE_HANDLED = frozenset((CONTROLWORD, TARGET_TORQUE, MODES_OF_OPERATION, *_CACHED))
+"""Objects whose writes the drive acts on or caches (`EmulatedDrive._written`)."""
+_log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True, slots=True)
+class _Tpdo:
+    """A synchronous TPDO as the SYNC sends it: sent at every `every`-th SYNC, its data
+    `layout` packed from `objects` (index, subindex)."""
+
+    cob_id: int
+    every: int
+    layout: struct.Struct
+    objects: tuple[tuple[int, int], ...]
+
+
+@dataclass(frozen=True, slots=True)
+class _Rpdo:
+    """An RPDO as it is applied: at once (`immediate`, event-driven) or at the next SYNC; its
+    data `layout` unpacked into `objects` (index, subindex, byte offset, size)."""
+
+    immediate: bool
+    layout: struct.Struct
+    objects: tuple[tuple[int, int, int, int], ...]
 
 
 class Reading(Protocol):
@@ -158,7 +198,15 @@ class EmulatedDrive:
         self._lock = threading.RLock()
         self._state = DriveState.NOT_READY_TO_SWITCH_ON
         self._controlword = 0
-        self._pending: list[PdoMap] = []
+        self._values: dict[int, int] = {}
+        """The `_CACHED` objects' values."""
+        self._actuals: dict[int, int] = {}
+        """The `_ACTUALS` latched at the latest SYNC (the statusword also on each transition)."""
+        self._tpdos: list[_Tpdo] = []
+        self._rpdos: dict[int, _Rpdo] = {}
+        """The RPDOs mapped at NMT start, by CAN id."""
+        self._pending: dict[int, bytes] = {}
+        """Synchronous RPDO data received since the last SYNC (the latest per RPDO)."""
         self._syncs = 0
         self._limited = False
         self._setpoint = DeviceBehaviour(setpoint_latency=1)
@@ -172,9 +220,8 @@ class EmulatedDrive:
         self._owns_network = False
         self._node_id = node_id
         self._on_sync_hook = on_sync
+        self._node.add_read_callback(self._on_read)  # type: ignore[no-untyped-call]
         self._node.add_write_callback(self._on_write)  # type: ignore[no-untyped-call]
-        for rpdo in pdo_maps(self._node.rpdo):
-            rpdo.add_callback(self._on_rpdo)
         self._reset_objects(communication_only=False)
 
     # -- bus attachment -------------------------------------------------------------------
@@ -219,6 +266,8 @@ class EmulatedDrive:
         else:
             network.unsubscribe(SYNC_ID, self._on_sync)
             network.unsubscribe(0, self._on_nmt)
+            for cob_id in self._rpdos:
+                network.unsubscribe(cob_id, self._on_rpdo)
             del network[self._node_id]
 
     def __enter__(self) -> EmulatedDrive:
@@ -294,9 +343,19 @@ class EmulatedDrive:
 
     def _store(self, index: int, value: int) -> None:
         self._node.data_store.setdefault(index, {})[0] = self._var(index).encode_raw(value)
+        if index in _CACHED:
+            self._values[index] = value
 
     def _get(self, index: int) -> int:
+        value = self._values.get(index)
+        if value is not None:
+            return value
         return int(self._var(index).decode_raw(self._node.get_data(index, 0)))
+
+    def _on_read(self, index: int, subindex: int, od: ODVariable) -> int | None:
+        """Read hook of the object store: the actual values from their integers."""
+        del od
+        return self._actuals.get(index) if subindex == 0 else None
 
     def _reset_objects(self, *, communication_only: bool) -> None:
         """Restore EDS defaults (0x1000–0x1FFF only when `communication_only`)."""
@@ -310,6 +369,9 @@ class EmulatedDrive:
             self._controlword = 0
             self._pending.clear()
             self._setpoint.reset()
+        self._values.clear()
+        for index in _CACHED:
+            self._values[index] = self._get(index)
         self._publish_actuals()
 
     # -- state machine --------------------------------------------------------------------
@@ -322,26 +384,32 @@ class EmulatedDrive:
             self._store(ERROR_REGISTER, 0)
             self._node.emcy.reset()
         self._state = state
-        self._store(STATUSWORD, statusword(state))
+        self._actuals[STATUSWORD] = statusword(state)
 
     def _apply_controlword(self, word: int) -> None:
         self._enter(transition(self._state, word, self._controlword))
         self._controlword = word
 
     def _on_write(self, index: int, subindex: int, od: ODVariable, data: bytes) -> None:
-        """Write hook of the object store (SDO downloads and applied RPDOs)."""
-        del subindex
+        """Write hook of the object store (SDO downloads)."""
+        if subindex == 0 and index in _WRITE_HANDLED:
+            self._written(index, int(od.decode_raw(data)))
+
+    def _written(self, index: int, value: int) -> None:
+        """Act on a write of `value` to object `index` (an SDO download or an applied RPDO);
+        SdoAbortedError refuses it."""
         with self._lock:
             if index == CONTROLWORD:
-                self._apply_controlword(int(od.decode_raw(data)))
+                self._apply_controlword(value)
             elif index == TARGET_TORQUE:
                 start = self._period_start_s
-                self._setpoint.take(start, float(od.decode_raw(data)), start)
+                self._setpoint.take(start, float(value), start)
             elif index == MODES_OF_OPERATION:
-                mode = int(od.decode_raw(data))
-                if mode not in (0, CYCLIC_SYNCHRONOUS_TORQUE):
+                if value not in (0, CYCLIC_SYNCHRONOUS_TORQUE):
                     raise SdoAbortedError(_ABORT_VALUE_RANGE)
-                self._store(MODES_OF_OPERATION_DISPLAY, mode)
+                self._store(MODES_OF_OPERATION_DISPLAY, value)
+            if index in _CACHED:
+                self._values[index] = value
 
     # -- bus callbacks --------------------------------------------------------------------
 
@@ -368,37 +436,92 @@ class EmulatedDrive:
                 self._boot()
 
     def _map_pdos(self) -> None:
-        """Read the PDO configuration the master wrote; never listen to our own TPDOs."""
+        """Read the PDO configuration the master wrote into `_Tpdo` and `_Rpdo`s; take the
+        RPDOs from canopen's PdoMaps, and never listen to our own TPDOs."""
         network = self._network
         if network is None:
             return
-        self._node.rpdo.read()  # type: ignore[no-untyped-call]
-        self._node.tpdo.read()  # type: ignore[no-untyped-call]
-        for tpdo in pdo_maps(self._node.tpdo):
-            cob_id = tpdo.cob_id
-            if cob_id is not None and tpdo.on_message in network.subscribers.get(cob_id, []):
-                network.unsubscribe(cob_id, tpdo.on_message)
+        node = self._node
+        node.rpdo.read()  # type: ignore[no-untyped-call]
+        node.tpdo.read()  # type: ignore[no-untyped-call]
+        for old in self._rpdos:
+            network.unsubscribe(old, self._on_rpdo)
+        self._tpdos, self._rpdos = [], {}
+        self._pending.clear()
+        tpdos = pdo_maps(node.tpdo)
+        for pdo in [*pdo_maps(node.rpdo), *tpdos]:
+            cob_id = pdo.cob_id
+            if cob_id is None:
+                continue
+            if pdo.on_message in network.subscribers.get(cob_id, []):
+                network.unsubscribe(cob_id, pdo.on_message)
+            if not pdo.enabled:
+                continue
+            try:
+                layout = pdo_layout(pdo)
+            except TeleopError as exc:
+                _log.warning("node %d: PDO 0x%03X not used: %s", self._node_id, cob_id, exc)
+                continue
+            every = pdo.trans_type or 0
+            if pdo in tpdos:
+                if 1 <= every <= 240:
+                    self._tpdos.append(_Tpdo(cob_id, every, layout, tuple(
+                        (var.index, var.subindex) for var in pdo.map)))
+                continue
+            self._rpdos[cob_id] = _Rpdo(every >= 254, layout, tuple(
+                (var.index, var.subindex, (var.offset or 0) // 8, var.length // 8)
+                for var in pdo.map))
+            network.subscribe(cob_id, self._on_rpdo)
 
-    def _on_rpdo(self, rpdo: PdoMap) -> None:
+    def _on_rpdo(self, can_id: int, data: bytearray, timestamp: float) -> None:
+        """An RPDO: applied at once if event-driven, else kept for the next SYNC."""
+        del timestamp
+        rpdo = self._rpdos.get(can_id)
+        if rpdo is None:
+            return
+        if len(data) < rpdo.layout.size:
+            _log.warning("node %d: RPDO 0x%03X of %d bytes dropped (mapped: %d)",
+                         self._node_id, can_id, len(data), rpdo.layout.size)
+            return
         with self._lock:
-            if rpdo.trans_type is not None and rpdo.trans_type >= 254:
-                self._apply_rpdo(rpdo)
-            elif rpdo not in self._pending:
-                self._pending.append(rpdo)
+            if rpdo.immediate:
+                self._apply_rpdo(rpdo, bytes(data))
+            else:
+                self._pending[can_id] = bytes(data)
 
-    def _apply_rpdo(self, rpdo: PdoMap) -> None:
-        for var in rpdo.map:
-            self._node.set_data(var.index, var.subindex, var.get_data())
+    def _apply_rpdo(self, rpdo: _Rpdo, data: bytes) -> None:
+        """Write each mapped object as an SDO download would (a refused value is skipped)."""
+        store = self._node.data_store
+        for (index, subindex, offset, size), value in zip(
+                rpdo.objects, rpdo.layout.unpack_from(data), strict=True):
+            try:
+                self._written(index, value)
+            except SdoAbortedError:
+                _log.warning("node %d: RPDO value %d for 0x%04X refused", self._node_id,
+                             value, index)
+                continue
+            store.setdefault(index, {})[subindex] = data[offset:offset + size]
+
+    def _tpdo_value(self, index: int, subindex: int) -> int:
+        """A TPDO object's value: an actual value, else the object store's."""
+        actual = self._actuals.get(index) if subindex == 0 else None
+        if actual is not None:
+            return actual
+        obj = self._od[index]
+        var = obj if isinstance(obj, ODVariable) else obj[subindex]
+        return int(var.decode_raw(self._node.get_data(index, subindex)))
 
     def _publish_actuals(self) -> None:
+        """Latch the actual values of the latest reading."""
         s = self._reading.sample
         scaling = self._scaling
         rated = self._get(MOTOR_RATED_TORQUE) / 1000.0
         torque = round(s.effort * 1000.0 / rated) if rated > 0.0 else 0
-        self._store(STATUSWORD, statusword(self._state) | (SW_INTERNAL_LIMIT * self._limited))
-        self._store(POSITION_ACTUAL, scaling.m_to_counts(s.position))
-        self._store(VELOCITY_ACTUAL, scaling.m_s_to_velocity(s.velocity))
-        self._store(TORQUE_ACTUAL, min(max(torque, -INT16_MAX), INT16_MAX))
+        actuals = self._actuals
+        actuals[STATUSWORD] = statusword(self._state) | (SW_INTERNAL_LIMIT * self._limited)
+        actuals[POSITION_ACTUAL] = scaling.m_to_counts(s.position)
+        actuals[VELOCITY_ACTUAL] = scaling.m_s_to_velocity(s.velocity)
+        actuals[TORQUE_ACTUAL] = min(max(torque, -INT16_MAX), INT16_MAX)
 
     def _force(self) -> float:
         """Force (N) the power stage applies until the next SYNC."""
@@ -417,21 +540,21 @@ class EmulatedDrive:
     def _on_sync(self, can_id: int, data: bytearray, timestamp: float) -> None:
         del can_id, data
         with self._lock:
-            if self._network is None or self._node.nmt.state != "OPERATIONAL":
+            network = self._network
+            if network is None or self._node.nmt.state != "OPERATIONAL":
                 return
             self._syncs += 1
             if self._on_sync_hook is not None:
                 self._on_sync_hook(timestamp)
             self._publish_actuals()
-            for tpdo in pdo_maps(self._node.tpdo):
-                every = tpdo.trans_type
-                if tpdo.enabled and every and every <= 240 and self._syncs % every == 0:
-                    for var in tpdo.map:
-                        var.set_data(self._node.get_data(var.index, var.subindex))
-                    tpdo.transmit()
-            pending, self._pending = self._pending, []
-            for rpdo in pending:
-                self._apply_rpdo(rpdo)
+            value = self._tpdo_value
+            frames = [(tpdo.cob_id, tpdo.layout.pack(*(value(*obj) for obj in tpdo.objects)))
+                      for tpdo in self._tpdos if self._syncs % tpdo.every == 0]
+            if frames:
+                send_frames(network, frames)
+            pending, self._pending = self._pending, {}
+            for cob_id, rpdo_data in pending.items():
+                self._apply_rpdo(self._rpdos[cob_id], rpdo_data)
             # End the period that started at the previous SYNC: its last setpoint is the force
             # of the period that starts now, integrated right away.
             self._setpoint.period(self._period_start_s)

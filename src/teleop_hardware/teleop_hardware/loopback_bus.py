@@ -1,4 +1,4 @@
-"""A CAN bus between the processes of one host: one UDP datagram per frame on loopback multicast.
+"""A CAN bus between the processes of one host: UDP datagrams on loopback multicast.
 
 python-can's `udp_multicast` does the same with a msgpack dictionary per frame, a `select` and
 a `recvmsg` per receive, and every sender hearing its own frames, which at 1 kHz and four
@@ -11,9 +11,15 @@ not available the receive drops them before building a `can.Message`. The IPv4 m
 is joined and sent on the loopback interface only, the socket bound to the group, so nothing
 leaves the host and two groups on one port stay apart.
 
-Wire format (little-endian): sender token u32 (random per bus instance, to drop its own
-frames), CAN identifier u32, flags u8 (`EXTENDED`, `REMOTE`, `ERROR`), DLC u8, 8 data bytes.
-A datagram of any other length is counted in `malformed` and dropped; a DLC over 8 likewise.
+`send_burst` puts frames that a node sends back to back (a master's RPDO and SYNC, a drive's
+TPDOs of one SYNC) into one datagram: one `sendto` and one receive wake-up per burst instead of
+per frame, the frames received one by one and in order as if sent singly (`send_frames` in
+`teleop_hardware.bus` uses it where the bus has it).
+
+Wire format (little-endian): a datagram is 1 to `MAX_BURST` frames back to back, each sender
+token u32 (random per bus instance, to drop its own frames), CAN identifier u32, flags u8
+(`EXTENDED`, `REMOTE`, `ERROR`), DLC u8, 8 data bytes. A datagram of any other length is
+counted in `malformed` and dropped whole; a frame with a DLC over 8 likewise, alone.
 
 Registered with python-can as interface `udp_loopback` (setup.py entry point `can.interface`),
 so python-can's own tools open it too, e.g. ``python -m can.viewer -i udp_loopback -c
@@ -28,6 +34,8 @@ import secrets
 import socket
 import struct
 import time
+from collections import deque
+from collections.abc import Iterable
 from typing import Any
 
 import can
@@ -37,6 +45,8 @@ SO_ATTACH_FILTER = 26
 LOOPBACK_IPV4 = "127.0.0.1"
 FRAME = struct.Struct("<IIBB8s")
 """One frame on the wire: sender token, CAN id, flags, DLC, data (padded to 8 bytes)."""
+MAX_BURST = 8
+"""Frames one datagram may carry (`send_burst`)."""
 EXTENDED, REMOTE, ERROR = 0x01, 0x02, 0x04
 """Flag bits of `FRAME`."""
 _log = logging.getLogger(__name__)
@@ -73,6 +83,8 @@ class LoopbackUdpBus(can.BusABC):
         self.filtered = _drop_own_frames(sock, self._token)
         """Whether the kernel drops this bus's own frames (else `_recv_internal` does)."""
         self._timeout: float | None = None
+        self._received: deque[can.Message] = deque()
+        """Frames of the last datagram not yet returned by `_recv_internal`."""
         self.malformed = 0
         """Datagrams dropped for their length or DLC."""
         self.channel = channel
@@ -82,42 +94,59 @@ class LoopbackUdpBus(can.BusABC):
     def send(self, msg: can.Message, timeout: float | None = None) -> None:
         """Send `msg` to every other bus on the group (never blocks: a datagram)."""
         del timeout
+        self._send(self._pack(msg))
+
+    def send_burst(self, msgs: Iterable[can.Message]) -> None:
+        """Send `msgs` (1 to `MAX_BURST` frames) in one datagram; they are received in order."""
+        datagram = b"".join(map(self._pack, msgs))
+        if not FRAME.size <= len(datagram) <= MAX_BURST * FRAME.size:
+            raise ValueError(f"a burst is 1 to {MAX_BURST} frames, got "
+                             f"{len(datagram) // FRAME.size}")
+        self._send(datagram)
+
+    def _pack(self, msg: can.Message) -> bytes:
         flags = ((EXTENDED if msg.is_extended_id else 0) | (REMOTE if msg.is_remote_frame else 0)
                  | (ERROR if msg.is_error_frame else 0))
-        datagram = FRAME.pack(self._token, msg.arbitration_id, flags, msg.dlc, bytes(msg.data))
+        return FRAME.pack(self._token, msg.arbitration_id, flags, msg.dlc, bytes(msg.data))
+
+    def _send(self, datagram: bytes) -> None:
         try:
             self._socket.sendto(datagram, self._destination)
         except OSError as exc:
             raise can.CanOperationError(f"{self.channel_info}: send failed: {exc}") from exc
 
     def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
-        """The next frame of another bus, or None at `timeout` or for a frame of its own (then
-        `BusABC.recv` waits on for what is left of its timeout)."""
+        """The next frame of another bus, or None at `timeout` or for a datagram of its own
+        (then `BusABC.recv` waits on for what is left of its timeout)."""
+        received = self._received
+        if received:
+            return received.popleft(), False
         if timeout != self._timeout:
             self._socket.settimeout(timeout)
             self._timeout = timeout
         try:
-            datagram = self._socket.recv(64)
+            datagram = self._socket.recv(MAX_BURST * FRAME.size + 1)
         except TimeoutError:
             return None, False
         except OSError as exc:
             raise can.CanOperationError(f"{self.channel_info}: receive failed: {exc}") from exc
-        received = time.time()
-        if len(datagram) != FRAME.size:
-            self._malformed(f"{len(datagram)} bytes")
+        stamp = time.time()
+        size = len(datagram)
+        if size % FRAME.size or not FRAME.size <= size <= MAX_BURST * FRAME.size:
+            self._malformed(f"{size} bytes")
             return None, False
-        token, can_id, flags, dlc, data = FRAME.unpack(datagram)
-        if token == self._token:
-            return None, False
-        if dlc > 8:
-            self._malformed(f"DLC {dlc}")
-            return None, False
-        remote = bool(flags & REMOTE)
-        return can.Message(timestamp=received, arbitration_id=can_id,
-                           is_extended_id=bool(flags & EXTENDED), is_remote_frame=remote,
-                           is_error_frame=bool(flags & ERROR), dlc=dlc,
-                           data=b"" if remote else data[:dlc], channel=self.channel,
-                           check=False), False
+        for token, can_id, flags, dlc, data in FRAME.iter_unpack(datagram):
+            if token == self._token:
+                return None, False
+            if dlc > 8:
+                self._malformed(f"DLC {dlc}")
+                continue
+            remote = bool(flags & REMOTE)
+            received.append(can.Message(
+                timestamp=stamp, arbitration_id=can_id, is_extended_id=bool(flags & EXTENDED),
+                is_remote_frame=remote, is_error_frame=bool(flags & ERROR), dlc=dlc,
+                data=b"" if remote else data[:dlc], channel=self.channel, check=False))
+        return (received.popleft() if received else None), False
 
     def _malformed(self, what: str) -> None:
         """Count a dropped datagram; log the first and every 1000th."""

@@ -7,12 +7,16 @@ and the EMCY codes this project uses. The state names are canopen's `State402` n
 
 from __future__ import annotations
 
+import struct
 from dataclasses import dataclass
 from enum import IntEnum, StrEnum
 from importlib.resources import files
 
-from canopen.pdo import PdoBase, PdoMap
+from canopen.objectdictionary import ODVariable
+from canopen.pdo import PdoBase, PdoMap, PdoVariable
 from canopen.profiles.p402 import State402
+
+from teleop_hardware.errors import DriveError
 
 EDS_PATH = str(files("teleop_hardware").joinpath("data", "cia402_cst.eds"))
 """The bundled object dictionary (EDS) of the emulated drive."""
@@ -20,6 +24,8 @@ EDS_PATH = str(files("teleop_hardware").joinpath("data", "cia402_cst.eds"))
 # Communication profile (CiA 301)
 ERROR_REGISTER = 0x1001
 SYNC_COB_ID = 0x1005
+SYNC_ID = 0x80
+"""CAN id of SYNC (0x1005's default; neither side supports changing it)."""
 CYCLE_PERIOD = 0x1006
 """Communication cycle period = SYNC period (µs)."""
 HEARTBEAT_TIME = 0x1017
@@ -138,6 +144,23 @@ def pdo_maps(pdos: PdoBase) -> list[PdoMap]:
     """The PDO maps of a node's RPDO or TPDO set, in PDO number order."""
     maps = pdos.map
     return [] if maps is None else [maps[n] for n in sorted(maps)]
+
+
+def pdo_variable_struct(var: PdoVariable) -> struct.Struct:
+    """The struct of one PDO variable (DriveError unless whole bytes at a byte boundary)."""
+    data_type = var.od.data_type
+    packer = None if data_type is None else ODVariable.STRUCT_TYPES.get(data_type)
+    if packer is None or var.offset is None or var.offset % 8 or var.length != 8 * packer.size:
+        raise DriveError(f"PDO variable 0x{var.index:04X} is not byte-aligned")
+    return packer
+
+
+def pdo_layout(pdo: PdoMap) -> struct.Struct:
+    """The struct of a PDO's data: its byte-aligned variables back to back. The cyclic paths
+    pack and unpack PDOs with it instead of canopen's per-variable accessors (bit arithmetic
+    and a debug-log formatting per access)."""
+    return struct.Struct("<" + "".join(
+        pdo_variable_struct(var).format.lstrip("<") for var in pdo.map))
 
 
 class DriveFault(IntEnum):
