@@ -86,7 +86,7 @@ class LoopbackUdpBus(can.BusABC):
         self._received: deque[can.Message] = deque()
         """Frames of the last datagram not yet returned by `_recv_internal`."""
         self.malformed = 0
-        """Datagrams dropped for their length or DLC."""
+        """Datagrams dropped for their length, and frames for their DLC."""
         self.channel = channel
         self.channel_info = f"udp_loopback {channel}:{port}"
         super().__init__(channel=channel, **kwargs)
@@ -149,7 +149,7 @@ class LoopbackUdpBus(can.BusABC):
         return (received.popleft() if received else None), False
 
     def _malformed(self, what: str) -> None:
-        """Count a dropped datagram; log the first and every 1000th."""
+        """Count a dropped datagram or frame; log the first and every 1000th."""
         self.malformed += 1
         if self.malformed % 1000 == 1:
             _log.warning("%s: dropped a malformed datagram (%s; %d so far)",
