@@ -1,10 +1,12 @@
 """The buses between processes of one host: `udp_loopback` (ours) and python-can's
 `udp_multicast` (moved onto loopback by `open_network`)."""
 
+import math
 import platform
 import random
 import socket
 import threading
+import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 
@@ -118,7 +120,7 @@ def test_udp_loopback_counts_and_drops_a_malformed_datagram(
     try:
         port = a._destination[1]
         raw.sendto(b"\x82\xa1x\x01", (DEFAULT_UDP_GROUP, port))  # e.g. a udp_multicast frame
-        raw.sendto(FRAME.pack(1, 0x181, 0, 9, bytes(8)), (DEFAULT_UDP_GROUP, port))  # DLC 9
+        raw.sendto(FRAME.pack(1, 0x181, 0, 9, bytes(8), 0.0), (DEFAULT_UDP_GROUP, port))  # DLC 9
     finally:
         raw.close()
     a.send(can.Message(arbitration_id=0x181, data=b"\x07", is_extended_id=False))
@@ -147,21 +149,37 @@ def test_udp_loopback_burst_is_one_datagram_received_frame_by_frame(
         a.send_burst([])
 
 
+def test_udp_loopback_stamps_a_frame_with_its_send_time(
+    pair: tuple[LoopbackUdpBus, ...],
+) -> None:
+    """A frame's timestamp is when it was on the bus, however late its receiver reads it."""
+    a, b = pair
+    before = time.time()
+    a.send_burst([can.Message(arbitration_id=0x80, data=b"", is_extended_id=False)] * 2)
+    after = time.time()
+    time.sleep(0.3)  # the receiver is late
+    got = [b.recv(1.0), b.recv(1.0)]
+    assert all(m is not None and before <= m.timestamp <= after for m in got), got
+
+
 def test_udp_loopback_burst_drops_a_bad_frame_alone(pair: tuple[LoopbackUdpBus, ...]) -> None:
     a, b = pair
     raw = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     raw.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_IF, socket.inet_aton(LOOPBACK_IPV4))
     try:
         port = a._destination[1]
-        good = FRAME.pack(1, 0x181, 0, 1, b"\x05" + bytes(7))
-        raw.sendto(good + FRAME.pack(1, 0x281, 0, 9, bytes(8)) + good, (DEFAULT_UDP_GROUP, port))
+        good = FRAME.pack(1, 0x181, 0, 1, b"\x05" + bytes(7), 1.0)
+        bad = (FRAME.pack(1, 0x281, 0, 9, bytes(8), 1.0),  # DLC 9
+               FRAME.pack(1, 0x281, 0, 1, bytes(8), math.nan))  # no send time
+        raw.sendto(good + bad[0] + good + bad[1], (DEFAULT_UDP_GROUP, port))
         raw.sendto(good + b"\x00", (DEFAULT_UDP_GROUP, port))  # not a whole number of frames
     finally:
         raw.close()
     got = [b.recv(1.0), b.recv(1.0)]
     assert [bytes(m.data) for m in got if m is not None] == [b"\x05", b"\x05"]
+    assert [m.timestamp for m in got if m is not None] == [1.0, 1.0]  # the send time
     assert b.recv(0.2) is None
-    assert b.malformed == 2
+    assert b.malformed == 3
 
 
 @pytest.mark.parametrize("interface", ["udp_loopback", "virtual"])

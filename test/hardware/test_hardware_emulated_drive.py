@@ -3,7 +3,8 @@
 import math
 import threading
 import uuid
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 
 import canopen
@@ -14,7 +15,7 @@ from canopen.pdo import PdoMap
 from teleop_core.device import LM2070
 from teleop_core.errors import ConfigError
 from teleop_hardware.bus import BusConfig
-from teleop_hardware.emulated_drive import EmulatedDrive
+from teleop_hardware.emulated_drive import MAX_CATCH_UP_S, EmulatedDrive
 from teleop_hardware.profile import (
     CW_ENABLE_OPERATION,
     CW_FAULT_RESET,
@@ -65,7 +66,8 @@ class Rig:
 def rig() -> Iterator[Rig]:
     channel = f"emu-{uuid.uuid4().hex}"
     motor = LinearMotor(rng=np.random.default_rng(3), force_noise_n=0.0)
-    drive = EmulatedDrive.on_bus(SimulatedDevice(motor, FreeSpace()), BusConfig("virtual", channel))
+    drive = EmulatedDrive.on_bus(SimulatedDevice(motor, FreeSpace()), BusConfig("virtual", channel),
+                                 real_time=False)  # stepped SYNC by SYNC, in lock step
     network = canopen.Network()
     network.NOTIFIER_CYCLE = 0.05
     network.connect(interface="virtual", channel=channel)
@@ -307,3 +309,82 @@ def test_node_id_out_of_range() -> None:
     motor = LinearMotor(rng=np.random.default_rng(0))
     with pytest.raises(ConfigError, match="node_id"):
         EmulatedDrive(SimulatedDevice(motor, FreeSpace()), node_id=128)
+
+
+@contextmanager
+def _timed_drives() -> Iterator[tuple[dict[bool, EmulatedDrive], Callable[[float], None]]]:
+    """A real-time and a stepped drive, enabled and holding 556 ‰, on one virtual bus, and
+    `sync(t)`: one SYNC received at time t (s) by both, delivered in this thread."""
+    channel = f"timed-{uuid.uuid4().hex}"
+    networks = []
+    drives = {}
+    try:
+        for node_id, real_time in ((1, True), (2, False)):
+            motor = LinearMotor(rng=np.random.default_rng(3), force_noise_n=0.0)
+            drives[real_time] = EmulatedDrive(SimulatedDevice(motor, FreeSpace()),
+                                              node_id=node_id, real_time=real_time)
+        for _ in range(2):  # the drives' network and the master's
+            network = canopen.Network()
+            network.NOTIFIER_CYCLE = 0.05
+            network.connect(interface="virtual", channel=channel)
+            networks.append(network)
+        for drive in drives.values():
+            drive.attach(networks[0])
+        for node_id in (1, 2):
+            node = canopen.RemoteNode(node_id, canopen.import_od(EDS_PATH, node_id))
+            networks[1].add_node(node)
+            node.sdo[0x6060].raw = 10
+            node.nmt.state = "OPERATIONAL"
+            for word in (CW_SHUTDOWN, CW_SWITCH_ON, CW_ENABLE_OPERATION):
+                node.sdo[0x6040].raw = word
+            node.sdo[0x6071].raw = 556
+        yield drives, lambda t: networks[0].notify(0x80, bytearray(), t)
+    finally:
+        for network in networks:
+            network.disconnect()
+        for drive in drives.values():
+            drive.close()
+
+
+def _plant_time(drive: EmulatedDrive) -> float:
+    return drive._plant.motor.time_s  # type: ignore[attr-defined]
+
+
+def test_a_late_sync_finds_the_real_time_plant_moved_on() -> None:
+    with _timed_drives() as (drives, sync):
+        # A master's absolute schedule: a cycle late by less than a period is followed by an
+        # early one, one late by 1.5 periods by one sent at once; no SYNC is missed.
+        times = [k * T for k in range(30)]
+        times[10] += 0.6 * T
+        times[20] += 1.5 * T
+        times[21] = times[20]
+        # An overrun at k = 30: sent 2.5 periods late, the schedule restarts from there; the
+        # SYNCs of periods 30 and 31 were never sent.
+        times += [32.5 * T + k * T for k in range(10)]
+        real, stepped = drives[True], drives[False]
+        for k, t in enumerate(times):
+            sync(t)
+            if k == 29:  # the late cycle's period was given back by the one sent at once
+                assert _plant_time(real) == pytest.approx(_plant_time(stepped) + T)
+        assert (real.syncs, stepped.syncs) == (40, 40)
+        assert stepped.caught_up == 0
+        assert _plant_time(stepped) == pytest.approx(40 * T)
+        # One at k = 20, which the next SYNCs gave back, then the two missed (at k = 30, that
+        # period given back counted in): as many as the master skipped.
+        assert real.caught_up == 2
+        # After the last SYNC's period: the SYNC's time + T, less the half period it trails by.
+        assert _plant_time(real) == pytest.approx(times[-1] + T - 0.5 * T)
+        # Under the held force the whole way: ahead of the stepped plant by those periods.
+        assert real.reading.true_position_m > stepped.reading.true_position_m
+        assert real.object_value(0x6077) == stepped.object_value(0x6077)  # torque actual
+
+
+def test_a_long_sync_gap_restarts_the_real_time_plant() -> None:
+    with _timed_drives() as (drives, sync):
+        for k in range(5):
+            sync(k * T)
+        sync(4 * T + MAX_CATCH_UP_S + 2 * T)
+        sync(4 * T + MAX_CATCH_UP_S + 3 * T)
+        real = drives[True]
+        assert real.caught_up == 0
+        assert _plant_time(real) == pytest.approx(7 * T)

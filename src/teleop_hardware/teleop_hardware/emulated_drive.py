@@ -14,6 +14,18 @@ NMT OPERATIONAL, it does what a drive does at its synchronisation point:
    F = sat(target torque, ±max torque 0x6072) · F_r / 1000 in OPERATION ENABLED, else 0 —
    so the torque actual reported at t_{k+1} is the force applied over [t_k, t_{k+1}].
 
+The plant runs in real time, as a motor does (`real_time`, the default): a SYNC that comes a
+whole period or more late (the master's cycle overran, and the SYNCs of the periods in between
+were never sent) first integrates the whole periods it missed, under the force held meanwhile,
+before step 1. The account is exact: SYNCs that come early after a late one (a schedule
+catching up) give that time back, so over any stretch the plant's time follows the SYNCs'
+timestamps to within a period. On `udp_loopback` and `virtual` a frame's timestamp is its send
+time, so a drive process that wakes up late does not take its own lateness for the master's.
+A gap longer than `MAX_CATCH_UP_S` (the master stopped, it is not late) is not integrated.
+Stepped (`real_time` off) the plant advances exactly T per SYNC whenever it comes: a bench
+that steps the drive SYNC by SYNC. Stepped, a skipped period is lost plant time: the motor
+stands still over it while its load's scenario time runs on (docs/hardware.md "Session 14").
+
 The target torque goes through `teleop_sim.device_behaviour.DeviceBehaviour`, the device
 behaviour the simulated device node has too, with `setpoint_latency` 1: every write of 0x6071
 (an RPDO applied at the SYNC, or an SDO download) is a setpoint taken in the period
@@ -49,7 +61,7 @@ controlword bit 7 resets it (EMCY "error reset"). `stop_heartbeat` silences the 
 Given `--ros-args` it is also a ROS node (`teleop_graph`'s `can` config): the load runs on
 scenario time t = SYNC time − `epoch` (ROS parameter, like `teleop_sim_node`'s) and the drive
 publishes the ground truth its plant owns (`/master/sim/operator_force` with `--operator`,
-`/slave/sim/environment_force` with `--material`), stamped with the SYNC's receive time.
+`/slave/sim/environment_force` with `--material`), stamped with the SYNC's timestamp.
 """
 
 from __future__ import annotations
@@ -126,6 +138,9 @@ _CACHED = (CYCLE_PERIOD, MAX_TORQUE, MODES_OF_OPERATION_DISPLAY, MOTOR_RATED_TOR
 """Read at each SYNC: kept as integers beside the object store."""
 _WRITE_HANDLED = frozenset((CONTROLWORD, TARGET_TORQUE, MODES_OF_OPERATION, *_CACHED))
 """Objects whose writes the drive acts on or caches (`EmulatedDrive._written`)."""
+MAX_CATCH_UP_S = 1.0
+"""Longest SYNC gap (s) the real-time plant integrates at the next SYNC; a longer one (the
+master stopped cycling) restarts the plant's time from that SYNC instead."""
 _log = logging.getLogger(__name__)
 
 
@@ -186,9 +201,11 @@ class EmulatedDrive:
         scaling: DriveScaling | None = None,
         eds_path: str = EDS_PATH,
         on_sync: SyncHook | None = None,
+        real_time: bool = True,
     ) -> None:
         """Build the node (not yet on a bus); `scaling` converts the plant's SI values;
-        `on_sync` sees every SYNC the drive acts on (ground truth, scenario time)."""
+        `on_sync` sees every SYNC the drive acts on (ground truth, scenario time);
+        `real_time` integrates the periods a late SYNC skipped (module docstring)."""
         if not 1 <= node_id <= 127:
             raise ConfigError(f"node_id must be in 1..127, got {node_id}")
         self._plant = plant
@@ -215,6 +232,14 @@ class EmulatedDrive:
         """Device time (s): the plant time integrated so far."""
         self._period_start_s = 0.0
         """Device time at the start of the period in progress (the last SYNC's plant time)."""
+        self._real_time = real_time
+        self._last_sync_s = math.nan
+        """Receive time of the previous SYNC acted on (s); NaN until the first after NMT start."""
+        self._behind_s = 0.0
+        """Time the plant trails the SYNCs' timestamps by, beyond the whole periods caught up
+        (s; negative while it is ahead: a late SYNC's catch-up that the next SYNCs, early,
+        give back)."""
+        self._caught_up = 0
         self._reading = plant.read()
         self._network: canopen.Network | None = None
         self._owns_network = False
@@ -235,9 +260,11 @@ class EmulatedDrive:
         node_id: int = 1,
         scaling: DriveScaling | None = None,
         on_sync: SyncHook | None = None,
+        real_time: bool = True,
     ) -> EmulatedDrive:
         """A drive on its own connection to `bus`, booted (DriveError if the bus fails)."""
-        drive = cls(plant, node_id=node_id, scaling=scaling, on_sync=on_sync)
+        drive = cls(plant, node_id=node_id, scaling=scaling, on_sync=on_sync,
+                    real_time=real_time)
         network = open_network(bus)
         drive._owns_network = True
         drive.attach(network)
@@ -297,6 +324,11 @@ class EmulatedDrive:
     def syncs(self) -> int:
         """SYNCs processed in NMT OPERATIONAL."""
         return self._syncs
+
+    @property
+    def caught_up(self) -> int:
+        """Periods integrated for SYNCs that came a period or more late (`real_time`)."""
+        return self._caught_up
 
     @property
     def nmt_state(self) -> str:
@@ -428,6 +460,8 @@ class EmulatedDrive:
         with self._lock:
             if command == NMT_START:
                 self._map_pdos()
+                self._last_sync_s = math.nan  # the plant's real time starts at the next SYNC
+                self._behind_s = 0.0
             elif command in (NMT_RESET_NODE, NMT_RESET_COMMUNICATION):
                 self._reset_objects(communication_only=command == NMT_RESET_COMMUNICATION)
                 if command == NMT_RESET_NODE:
@@ -544,6 +578,8 @@ class EmulatedDrive:
             if network is None or self._node.nmt.state != "OPERATIONAL":
                 return
             self._syncs += 1
+            if self._real_time:
+                self._catch_up(timestamp)
             if self._on_sync_hook is not None:
                 self._on_sync_hook(timestamp)
             self._publish_actuals()
@@ -563,6 +599,29 @@ class EmulatedDrive:
             duration = self._get(CYCLE_PERIOD) * 1e-6
             self._reading = self._plant.advance(force, duration)
             self._time_s += duration
+
+
+    def _catch_up(self, timestamp: float) -> None:
+        """Real time: integrate the whole periods this SYNC's lateness spans (module doc)."""
+        last, self._last_sync_s = self._last_sync_s, timestamp
+        if math.isnan(last):
+            return
+        period = self._get(CYCLE_PERIOD) * 1e-6
+        # Exact accounting: SYNCs that come early after a late one (the master's schedule
+        # catching up) give back what the late one was ahead of them.
+        behind = self._behind_s + (timestamp - last) - period
+        if abs(behind) > MAX_CATCH_UP_S:
+            _log.warning("node %d: a SYNC %.3f s after the last one: the plant's time "
+                         "restarts here", self._node_id, timestamp - last)
+            self._behind_s = 0.0
+            return
+        missed = max(0, int(behind // period))
+        self._behind_s = behind - missed * period
+        if missed:
+            # Still the previous period's setpoint: this SYNC has not ended its period yet.
+            self._reading = self._plant.advance(self._force(), missed * period)
+            self._time_s += missed * period
+            self._caught_up += missed
 
 
 def build_plant(
@@ -625,7 +684,7 @@ def _run_ros_node(args: argparse.Namespace, bus: BusConfig, argv: Sequence[str])
                 topics.SLAVE_SIM_ENVIRONMENT_FORCE)
             self.truth = EvaluationOutlet(self, WrenchStamped, self.topic, EVENT_QOS)
             self.drive = EmulatedDrive.on_bus(plant, bus, node_id=args.node_id,
-                                              on_sync=self.on_sync)
+                                              on_sync=self.on_sync, real_time=not args.stepped)
 
         def _apply(self, changed: Mapping[str, Value]) -> None:
             if "epoch" in changed:
@@ -645,6 +704,8 @@ def _run_ros_node(args: argparse.Namespace, bus: BusConfig, argv: Sequence[str])
         def destroy_node(self) -> None:
             """Leave the bus, then go."""
             self.drive.close()
+            print(f"{program}: {self.drive.syncs} SYNCs, {self.drive.caught_up} periods "
+                  f"caught up", flush=True)
             super().destroy_node()  # type: ignore[no-untyped-call]
 
     def build(session: Session) -> list[Component]:
@@ -688,6 +749,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         "--contact-position", type=float, default=0.01, help="environment surface (m)"
     )
     parser.add_argument("--seed", type=int, default=0, help="simulator noise seed")
+    parser.add_argument(
+        "--stepped", action="store_true",
+        help="advance the plant by one SYNC period per SYNC whenever it comes (default: in "
+             "real time, a late SYNC first integrates the periods it missed)",
+    )
     full = list(sys.argv[1:] if argv is None else argv)
     ros = "--ros-args" in full
     args = parser.parse_args(full[:full.index("--ros-args")] if ros else full)
@@ -710,7 +776,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         bus = BusConfig(args.interface, args.channel, args.bitrate, args.port)
         plant = build_plant(args.material, args.contact_position, args.operator, args.seed,
                             reference=args.reference, motion_start_s=args.motion_start)
-        drive = EmulatedDrive.on_bus(plant, bus, node_id=args.node_id)
+        drive = EmulatedDrive.on_bus(plant, bus, node_id=args.node_id,
+                                     real_time=not args.stepped)
     except TeleopError as exc:
         print(f"teleop_emulated_drive: {exc}", file=sys.stderr)
         return 2
@@ -721,6 +788,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         )
         while not stop.wait(0.2):
             pass
+    print(f"teleop_emulated_drive: {drive.syncs} SYNCs, {drive.caught_up} periods caught up",
+          flush=True)
     return 0
 
 

@@ -4,7 +4,7 @@ python-can's `udp_multicast` does the same with a msgpack dictionary per frame, 
 a `recvmsg` per receive, and every sender hearing its own frames, which at 1 kHz and four
 frames a period (RPDO1, SYNC, TPDO1, TPDO2) per bus is much of what the emulated drives and the
 CANopen masters cost (docs/hardware.md, "Full graph through CAN"). This bus packs a frame into
-one fixed 18-byte struct, receives with a blocking `recv` under the socket timeout, and never
+one fixed 26-byte struct, receives with a blocking `recv` under the socket timeout, and never
 sees its own frames (a real bus's socketcan default): a socket filter (classic BPF,
 `SO_ATTACH_FILTER`) drops them in the kernel, so they wake no receive thread, and where that is
 not available the receive drops them before building a `can.Message`. The IPv4 multicast group
@@ -18,8 +18,16 @@ per frame, the frames received one by one and in order as if sent singly (`send_
 
 Wire format (little-endian): a datagram is 1 to `MAX_BURST` frames back to back, each sender
 token u32 (random per bus instance, to drop its own frames), CAN identifier u32, flags u8
-(`EXTENDED`, `REMOTE`, `ERROR`), DLC u8, 8 data bytes. A datagram of any other length is
-counted in `malformed` and dropped whole; a frame with a DLC over 8 likewise, alone.
+(`EXTENDED`, `REMOTE`, `ERROR`), DLC u8, 8 data bytes, send time f64 (the sender's
+`time.time()` when the datagram went out). A datagram of any other length is counted in
+`malformed` and dropped whole; a frame with a DLC over 8 or a non-finite send time likewise,
+alone.
+
+A received frame's `timestamp` is its send time: the time it was on the bus, which is what a
+CAN controller stamps on a real bus (a frame takes microseconds to reach every node), not the
+moment the receiving process got round to it. An emulated drive paces its plant on its SYNCs'
+timestamps (`teleop_hardware.emulated_drive`), and a receive thread here wakes up a
+millisecond or more late often enough on a loaded host to make that pacing wrong.
 
 Registered with python-can as interface `udp_loopback` (setup.py entry point `can.interface`),
 so python-can's own tools open it too, e.g. ``python -m can.viewer -i udp_loopback -c
@@ -30,6 +38,7 @@ from __future__ import annotations
 
 import ctypes
 import logging
+import math
 import secrets
 import socket
 import struct
@@ -43,8 +52,9 @@ import can
 SO_ATTACH_FILTER = 26
 """Linux's socket option for a classic BPF filter (not in Python's socket module)."""
 LOOPBACK_IPV4 = "127.0.0.1"
-FRAME = struct.Struct("<IIBB8s")
-"""One frame on the wire: sender token, CAN id, flags, DLC, data (padded to 8 bytes)."""
+FRAME = struct.Struct("<IIBB8sd")
+"""One frame on the wire: sender token, CAN id, flags, DLC, data (padded to 8 bytes), send
+time (s)."""
 MAX_BURST = 8
 """Frames one datagram may carry (`send_burst`)."""
 EXTENDED, REMOTE, ERROR = 0x01, 0x02, 0x04
@@ -94,20 +104,21 @@ class LoopbackUdpBus(can.BusABC):
     def send(self, msg: can.Message, timeout: float | None = None) -> None:
         """Send `msg` to every other bus on the group (never blocks: a datagram)."""
         del timeout
-        self._send(self._pack(msg))
+        self._send(self._pack(msg, time.time()))
 
     def send_burst(self, msgs: Iterable[can.Message]) -> None:
         """Send `msgs` (1 to `MAX_BURST` frames) in one datagram; they are received in order."""
-        datagram = b"".join(map(self._pack, msgs))
+        sent = time.time()
+        datagram = b"".join([self._pack(msg, sent) for msg in msgs])
         if not FRAME.size <= len(datagram) <= MAX_BURST * FRAME.size:
             raise ValueError(f"a burst is 1 to {MAX_BURST} frames, got "
                              f"{len(datagram) // FRAME.size}")
         self._send(datagram)
 
-    def _pack(self, msg: can.Message) -> bytes:
+    def _pack(self, msg: can.Message, sent: float) -> bytes:
         flags = ((EXTENDED if msg.is_extended_id else 0) | (REMOTE if msg.is_remote_frame else 0)
                  | (ERROR if msg.is_error_frame else 0))
-        return FRAME.pack(self._token, msg.arbitration_id, flags, msg.dlc, bytes(msg.data))
+        return FRAME.pack(self._token, msg.arbitration_id, flags, msg.dlc, bytes(msg.data), sent)
 
     def _send(self, datagram: bytes) -> None:
         try:
@@ -130,20 +141,19 @@ class LoopbackUdpBus(can.BusABC):
             return None, False
         except OSError as exc:
             raise can.CanOperationError(f"{self.channel_info}: receive failed: {exc}") from exc
-        stamp = time.time()
         size = len(datagram)
         if size % FRAME.size or not FRAME.size <= size <= MAX_BURST * FRAME.size:
             self._malformed(f"{size} bytes")
             return None, False
-        for token, can_id, flags, dlc, data in FRAME.iter_unpack(datagram):
+        for token, can_id, flags, dlc, data, sent in FRAME.iter_unpack(datagram):
             if token == self._token:
                 return None, False
-            if dlc > 8:
-                self._malformed(f"DLC {dlc}")
+            if dlc > 8 or not math.isfinite(sent):
+                self._malformed(f"DLC {dlc}" if dlc > 8 else f"send time {sent}")
                 continue
             remote = bool(flags & REMOTE)
             received.append(can.Message(
-                timestamp=stamp, arbitration_id=can_id, is_extended_id=bool(flags & EXTENDED),
+                timestamp=sent, arbitration_id=can_id, is_extended_id=bool(flags & EXTENDED),
                 is_remote_frame=remote, is_error_frame=bool(flags & ERROR), dlc=dlc,
                 data=b"" if remote else data[:dlc], channel=self.channel, check=False))
         return (received.popleft() if received else None), False
