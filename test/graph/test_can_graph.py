@@ -60,11 +60,10 @@ ENGAGED_FROM_S = 0.5
 """After 0.5 s of scenario time the link has been up for longer than the watchdogs: from then
 on neither controller may be in its safe state."""
 TEST_RATE_HZ = 500.0
-"""Rate of both runs (Hz): the `can` config's. At 1 kHz the composed CAN graph takes 186–197 %
-of the two cores here (3 runs): its controllers still consumed ≥ 99.9 % of the drive samples
-and every stream was in the bag, but the CANopen masters' SYNC loops missed 1–8 % of their
-periods and position tracking was 0.71–1.25 mm against 0.32–0.35 mm through the sim nodes
-(docs/hardware.md)."""
+"""Rate of both runs (Hz): the `can` config's, which stays at 500 Hz for the timing targets.
+At 1 kHz this test's comparison holds since the emulated plant runs in real time (session 14,
+3 runs: |ΔRMSE| ≤ 0.014 mm; before, 0.041–0.135 mm, two of three outside the band), but the
+CAN graph's added latency and delay error p99 are 3–12 ms (docs/hardware.md, "Session 14")."""
 SETPOINT_LATENCY = 1
 """Device periods the sim nodes of the `default` run hold a command back (their
 `setpoint_latency`): a CiA 402 drive in CST applies a setpoint at the SYNC after it arrives,

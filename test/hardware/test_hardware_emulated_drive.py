@@ -312,12 +312,15 @@ def test_node_id_out_of_range() -> None:
 
 
 @contextmanager
-def _timed_drives() -> Iterator[tuple[dict[bool, EmulatedDrive], Callable[[float], None]]]:
-    """A real-time and a stepped drive, enabled and holding 556 ‰, on one virtual bus, and
-    `sync(t)`: one SYNC received at time t (s) by both, delivered in this thread."""
+def _timed_drives() -> Iterator[tuple[dict[bool, EmulatedDrive], Callable[[float], None],
+                                      list[canopen.RemoteNode]]]:
+    """A real-time and a stepped drive, enabled and holding 556 ‰, on one virtual bus;
+    `sync(t)`: one SYNC received at time t (s) by both, delivered in this thread; the
+    master's view of the two (SDO)."""
     channel = f"timed-{uuid.uuid4().hex}"
     networks = []
     drives = {}
+    nodes = []
     try:
         for node_id, real_time in ((1, True), (2, False)):
             motor = LinearMotor(rng=np.random.default_rng(3), force_noise_n=0.0)
@@ -333,12 +336,13 @@ def _timed_drives() -> Iterator[tuple[dict[bool, EmulatedDrive], Callable[[float
         for node_id in (1, 2):
             node = canopen.RemoteNode(node_id, canopen.import_od(EDS_PATH, node_id))
             networks[1].add_node(node)
+            nodes.append(node)
             node.sdo[0x6060].raw = 10
             node.nmt.state = "OPERATIONAL"
             for word in (CW_SHUTDOWN, CW_SWITCH_ON, CW_ENABLE_OPERATION):
                 node.sdo[0x6040].raw = word
             node.sdo[0x6071].raw = 556
-        yield drives, lambda t: networks[0].notify(0x80, bytearray(), t)
+        yield drives, lambda t: networks[0].notify(0x80, bytearray(), t), nodes
     finally:
         for network in networks:
             network.disconnect()
@@ -351,7 +355,7 @@ def _plant_time(drive: EmulatedDrive) -> float:
 
 
 def test_a_late_sync_finds_the_real_time_plant_moved_on() -> None:
-    with _timed_drives() as (drives, sync):
+    with _timed_drives() as (drives, sync, _):
         # A master's absolute schedule: a cycle late by less than a period is followed by an
         # early one, one late by 1.5 periods by one sent at once; no SYNC is missed.
         times = [k * T for k in range(30)]
@@ -380,11 +384,15 @@ def test_a_late_sync_finds_the_real_time_plant_moved_on() -> None:
 
 
 def test_a_long_sync_gap_restarts_the_real_time_plant() -> None:
-    with _timed_drives() as (drives, sync):
+    with _timed_drives() as (drives, sync, nodes):
         for k in range(5):
             sync(k * T)
         sync(4 * T + MAX_CATCH_UP_S + 2 * T)
         sync(4 * T + MAX_CATCH_UP_S + 3 * T)
         real = drives[True]
         assert real.caught_up == 0
+        assert _plant_time(real) == pytest.approx(7 * T)
+        nodes[0].sdo[0x1006].raw = 0  # no SYNC period: nothing to be late by, nothing integrated
+        sync(4 * T + MAX_CATCH_UP_S + 9 * T)
+        assert (real.syncs, real.caught_up) == (8, 0)
         assert _plant_time(real) == pytest.approx(7 * T)

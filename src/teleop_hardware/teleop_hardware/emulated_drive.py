@@ -234,7 +234,7 @@ class EmulatedDrive:
         """Device time at the start of the period in progress (the last SYNC's plant time)."""
         self._real_time = real_time
         self._last_sync_s = math.nan
-        """Receive time of the previous SYNC acted on (s); NaN until the first after NMT start."""
+        """Timestamp of the previous SYNC acted on (s); NaN until the first after NMT start."""
         self._behind_s = 0.0
         """Time the plant trails the SYNCs' timestamps by, beyond the whole periods caught up
         (s; negative while it is ahead: a late SYNC's catch-up that the next SYNCs, early,
@@ -600,13 +600,14 @@ class EmulatedDrive:
             self._reading = self._plant.advance(force, duration)
             self._time_s += duration
 
-
     def _catch_up(self, timestamp: float) -> None:
         """Real time: integrate the whole periods this SYNC's lateness spans (module doc)."""
         last, self._last_sync_s = self._last_sync_s, timestamp
         if math.isnan(last):
             return
         period = self._get(CYCLE_PERIOD) * 1e-6
+        if period <= 0.0:  # 0x1006 = 0: no SYNC period to be late by
+            return
         # Exact accounting: SYNCs that come early after a late one (the master's schedule
         # catching up) give back what the late one was ahead of them.
         behind = self._behind_s + (timestamp - last) - period
