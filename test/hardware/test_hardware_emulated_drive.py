@@ -368,7 +368,8 @@ def test_a_late_sync_finds_the_real_time_plant_moved_on() -> None:
         real, stepped = drives[True], drives[False]
         for k, t in enumerate(times):
             sync(t)
-            if k == 29:  # the late cycle's period was given back by the one sent at once
+            if k == 29:  # ahead by the period caught up at k = 20: the SYNC sent at once after
+                # it left that period owed, to be given back (at k = 30) instead of integrated
                 assert _plant_time(real) == pytest.approx(_plant_time(stepped) + T)
         assert (real.syncs, stepped.syncs) == (40, 40)
         assert stepped.caught_up == 0
