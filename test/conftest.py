@@ -8,6 +8,7 @@ from collections.abc import Generator, Iterator
 
 import pytest
 from teleop_bringup.host import HostMeter
+from teleop_bringup.processes import clean_dead_ports
 
 _DOMAINS = itertools.cycle(range(100 + (os.getpid() % 12) * 10, 110 + (os.getpid() % 12) * 10))
 """Ten ROS domain ids for this pytest run, chosen from its pid: two runs on one machine (a
@@ -21,6 +22,7 @@ def _fresh_domain() -> int:
 
 
 def _isolate(monkeypatch: pytest.MonkeyPatch, domain: int) -> None:
+    clean_dead_ports(domain)  # an earlier test's SIGKILLed processes (docs/nodes.md)
     monkeypatch.setenv("ROS_DOMAIN_ID", str(domain))
     monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 

@@ -16,7 +16,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 import pytest
-from teleop_bringup.graph import Graph, load_config, observe
+from teleop_bringup.graph import RESTART_PARTICIPANT_IDS, Graph, load_config, observe
 from teleop_core.samples import JointSample
 
 from teleop_core import topics
@@ -41,26 +41,48 @@ def _first_after(samples: list[JointSample], t: float) -> list[JointSample]:
     return [s for s in samples if s.stamp > t]
 
 
+def _stall(stamps: list[float]) -> float:
+    """The longest pause between consecutive stamps, when longer than the slack (s)."""
+    stalled = max((b - a for a, b in itertools.pairwise(stamps)), default=0.0)
+    return stalled if stalled > SLACK_S else 0.0
+
+
 def _goes_safe(
-    samples: list[JointSample], since: float, is_safe: Callable[[JointSample], bool],
+    g: Graph, samples: list[JointSample], since: float, is_safe: Callable[[JointSample], bool],
     what: str, timeout: float = STALE_S,
 ) -> JointSample:
     """The first safe output after `since`; checks it stays safe and came in time.
 
     In time: within the timeout (+ slack) of `since`, or, if the node did not run for a
     while after `since` (no output: DDS can block a process for about a second after a
-    peer was SIGKILLed), within the timeout after it ran again.
+    peer was SIGKILLed), within the timeout after it ran again. Spins until the output is
+    safe or has run past that deadline.
     """
+    def judged() -> bool:
+        later = _first_after(samples, since)
+        stamps = [since] + [s.stamp for s in later]
+        return (any(is_safe(s) for s in later)
+                or stamps[-1] > since + timeout + SLACK_S + _stall(stamps))
+
+    g.spin_until(judged, 10.0, f"the {what} to go safe or run past its deadline")
     later = _first_after(samples, since)
-    first = next(i for i, s in enumerate(later) if is_safe(s))
+    first = next((i for i, s in enumerate(later) if is_safe(s)), None)
+    stamps = [since] + [s.stamp for s in later[: None if first is None else first + 1]]
+    stalled = _stall(stamps)
+    assert first is not None, (f"{what} not safe {(stamps[-1] - since) * 1e3:.1f} ms after "
+                               f"the loss (longest pause of its output {stalled * 1e3:.1f} ms)")
     assert all(is_safe(s) for s in later[first:]), f"{what} left the safe state"
-    stamps = [since] + [s.stamp for s in later[: first + 1]]
-    stalled = max(b - a for a, b in itertools.pairwise(stamps))
     took = later[first].stamp - since
     print(f"{what}: safe {took * 1e3:.1f} ms after the loss (longest pause of its output "
           f"{stalled * 1e3:.1f} ms)")
-    assert took <= timeout + SLACK_S + (stalled if stalled > SLACK_S else 0.0)
+    assert took <= timeout + SLACK_S + stalled
     return later[first]
+
+
+def _udp_bound(port: int) -> bool:
+    """Whether some process has a UDP socket bound to `port` (/proc/net/udp)."""
+    lines = Path("/proc/net/udp").read_text().splitlines()[1:]
+    return any(int(line.split()[1].rsplit(":", 1)[1], 16) == port for line in lines)
 
 
 def _wait_past(g: Graph, streams: list[list[JointSample]], t: float) -> None:
@@ -99,8 +121,8 @@ def test_kill_and_restart(tmp_path: Path, ros_domain: int) -> None:
         killed = time.time()
         g.kill("channel")
         _wait_past(g, [master_cmd, slave_state, slave_cmd], killed + WINDOW_S)
-        _goes_safe(master_cmd, killed, lambda s: s.effort == 0.0, "master")
-        holding = _goes_safe(slave_state, killed, lambda s: math.isnan(s.echo_stamp), "slave")
+        _goes_safe(g, master_cmd, killed, lambda s: s.effort == 0.0, "master")
+        holding = _goes_safe(g, slave_state, killed, lambda s: math.isnan(s.echo_stamp), "slave")
         assert all(abs(s.effort) <= HOLD_FORCE_LIMIT_N
                    for s in _first_after(slave_cmd, holding.stamp))
 
@@ -110,14 +132,17 @@ def test_kill_and_restart(tmp_path: Path, ros_domain: int) -> None:
                      and any(s.effort != 0.0 for s in master_cmd[-20:]), RESUME_S,
                      "the sites to resume after the channel restart")
         g.run(0.5)  # settled again, as before the first kill (routes, delay lines refilled)
+        # ... as a participant of its own, not the dead one's (docs/nodes.md, "The harness"):
+        # the metatraffic port of id 31 (RTPS 9.6.1.1).
+        assert _udp_bound(7400 + 250 * ros_domain + 10 + 2 * RESTART_PARTICIPANT_IDS[0])
 
         # The slave controller dies: the master sees the slave states stop (after those in
         # flight) and goes safe; the slave's device gets no command: zero force.
         killed = time.time()
         g.kill("slave_controller")
         _wait_past(g, [master_cmd, slave_device], killed + WINDOW_S)
-        _goes_safe(master_cmd, killed + DELAY_S, lambda s: s.effort == 0.0, "master")
-        _goes_safe(slave_device, killed, lambda s: s.effort == 0.0, "slave device",
+        _goes_safe(g, master_cmd, killed + DELAY_S, lambda s: s.effort == 0.0, "master")
+        _goes_safe(g, slave_device, killed, lambda s: s.effort == 0.0, "slave device",
                    DEVICE_TIMEOUT_S)
         restarted = time.time()
         g.restart("slave_controller")

@@ -8,17 +8,20 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+from xml.etree import ElementTree
 
 import pytest
 from teleop_bringup.graph import (
+    RESTART_PARTICIPANT_IDS,
     Graph,
     NodeFailedError,
     list_configs,
     load_config,
     watch,
 )
+from teleop_bringup.processes import PROFILE_VARIABLE, fastdds_profile
 from teleop_core.bag import bag_info
-from teleop_core.errors import ConfigError
+from teleop_core.errors import ConfigError, TeleopError
 
 
 def _alive_on_domain(domain: int) -> list[int]:
@@ -212,3 +215,32 @@ def test_overrides_file_is_written_once_not_at_every_spawn(
     assert path.stat().st_ino != first.st_ino
     assert "0.03" in path.read_text(encoding="utf-8")
 
+
+
+def _participant_id(profile: Path) -> int | None:
+    ns = {"f": "http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles"}
+    found = ElementTree.parse(profile).getroot().find("f:participant/f:rtps/f:participantID", ns)
+    return None if found is None else int(found.text or "")
+
+
+def test_a_restarted_process_is_a_participant_of_its_own(
+        tmp_path: Path, ros_domain: int, monkeypatch: pytest.MonkeyPatch) -> None:
+    """After a SIGKILL, the dead participant's id and shared-memory ports are free again: a
+    restart gets an id nobody had, from 31 down (rmw_fastrtps announces to ids 0-31 on
+    localhost), and says so when none is left."""
+    monkeypatch.delenv(PROFILE_VARIABLE, raising=False)
+    config = load_config("default")
+    graph = Graph(config, domain_id=ros_domain, run_dir=tmp_path)
+    assert _participant_id(Path(graph.env[PROFILE_VARIABLE])) is None  # Fast DDS chooses
+    spawned: list[Path] = []
+    monkeypatch.setattr(graph, "_spawn", lambda spec, env: spawned.append(
+        Path(env[PROFILE_VARIABLE])))
+    name = config.processes[0].name
+    graph.processes[name] = object()  # type: ignore[assignment]  # "started" once
+    for _ in RESTART_PARTICIPANT_IDS:
+        graph.restart(name)
+    assert [_participant_id(p) for p in spawned] == list(range(31, 15, -1))
+    with pytest.raises(TeleopError, match="every participant id kept for restarts is taken"):
+        graph.restart(name)
+    with pytest.raises(ConfigError, match=r"outside the 0\.\.31"):
+        fastdds_profile(32)

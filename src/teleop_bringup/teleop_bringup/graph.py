@@ -59,13 +59,15 @@ from teleop_bringup.graph_config import (
 )
 from teleop_bringup.processes import (
     DEFAULT_DOMAIN_ID,
-    FASTDDS_PROFILE,
+    LOCALHOST_PARTICIPANT_IDS,
     PROFILE_VARIABLE,
     SIGINT_TIMEOUT_S,
     ManagedProcess,
     NodeFailedError,
+    clean_dead_ports,
     default_domain_id,
     executable_path,
+    fastdds_profile,
     graph_environment,
     realtime_permitted,
     stop_processes,
@@ -74,6 +76,10 @@ from teleop_core import topics
 
 CONTAINER = "teleop_container"
 """The console script that hosts a composed process (`teleop_runtime.container`)."""
+RESTART_PARTICIPANT_IDS = range(LOCALHOST_PARTICIPANT_IDS - 1, LOCALHOST_PARTICIPANT_IDS // 2 - 1,
+                                -1)
+"""Participant ids of restarted processes, one each, from the top of those discovered on
+localhost down (31 … 16); the graph's own processes take the lowest free ones."""
 PENDING_EPOCH = 1.0e12
 """`epoch` the start nodes are launched with: a time far ahead, so their scenario waits."""
 START_DELAY_S = 0.2
@@ -157,8 +163,9 @@ class Graph:
         profile = None
         if PROFILE_VARIABLE not in os.environ:
             profile = self.run_dir / "fastdds.xml"
-            profile.write_text(FASTDDS_PROFILE, encoding="utf-8")
+            profile.write_text(fastdds_profile(), encoding="utf-8")
         self.env = graph_environment(self.domain_id, profile)
+        self._restart_ids = iter(RESTART_PARTICIPANT_IDS)
         self.processes: dict[str, ManagedProcess] = {}
         wanted = config.realtime if realtime is None else realtime
         top = max((p.priority for p in config.processes), default=0)
@@ -229,8 +236,8 @@ class Graph:
         assert self.record is not None
         return self.run_dir / "recording" / spec.name
 
-    def _spawn(self, spec: ProcessSpec) -> ManagedProcess:
-        env = self.env
+    def _spawn(self, spec: ProcessSpec, env: Mapping[str, str] | None = None) -> ManagedProcess:
+        env = dict(self.env if env is None else env)
         if self.record is not None and self.recorder == "composed":
             part = self._part(spec)
             if part.exists():  # a restarted process: keep what its first run recorded
@@ -245,7 +252,9 @@ class Graph:
         return proc
 
     def start(self) -> None:
-        """Start the probe, then every process (and the recorder process when asked)."""
+        """Remove the ports dead processes left on the domain (`clean_dead_ports`), start the
+        probe, then every process (and the recorder process when asked)."""
+        clean_dead_ports(self.domain_id)
         self._start_probe()
         try:
             for spec in self.config.processes:
@@ -272,10 +281,23 @@ class Graph:
             proc.popen.wait(timeout=SIGINT_TIMEOUT_S)
 
     def restart(self, name: str) -> None:
-        """Start process `name` again (with the graph's epoch if it hosts a start node). After
-        a SIGKILL this can fail inside Fast DDS (docs/nodes.md, "The harness")."""
+        """Start process `name` again (with the graph's epoch if it hosts a start node), as a
+        Fast DDS participant with an id of its own (`RESTART_PARTICIPANT_IDS`): after a SIGKILL
+        the dead participant's id, and with it its shared-memory ports, is free again, and a
+        process that takes them over can end up on other segments than its peers
+        (docs/nodes.md, "The harness"). With the caller's own profile, Fast DDS chooses."""
         self._process(name)
-        self._spawn(self.config.process(name))
+        env = self.env
+        if PROFILE_VARIABLE not in os.environ:
+            participant_id = next(self._restart_ids, None)
+            if participant_id is None:
+                raise TeleopError(f"cannot restart {name}: the graph restarted processes "
+                                  f"{len(RESTART_PARTICIPANT_IDS)} times, every participant "
+                                  "id kept for restarts is taken")
+            profile = self.run_dir / f"fastdds.{participant_id}.xml"
+            profile.write_text(fastdds_profile(participant_id), encoding="utf-8")
+            env = {**env, PROFILE_VARIABLE: str(profile)}
+        self._spawn(self.config.process(name), env)
 
     def _process(self, name: str) -> ManagedProcess:
         proc = self.processes.get(name)
@@ -595,7 +617,6 @@ def watch(graph: Graph) -> dict[str, dict[str, str]]:
 
 __all__ = [
     "DEFAULT_DOMAIN_ID",
-    "FASTDDS_PROFILE",
     "Graph",
     "GraphConfig",
     "GraphResult",

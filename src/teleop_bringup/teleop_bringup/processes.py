@@ -1,7 +1,7 @@
 """The graph's child processes: spawning with scheduling and DDS environment, stopping.
 
 Every process starts in its own session with the graph's ROS_DOMAIN_ID,
-ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST and the Fast DDS profile `FASTDDS_PROFILE` (and
+ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST and the Fast DDS profile `fastdds_profile` (and
 PR_SET_PDEATHSIG, so no process outlives the harness; SCHED_FIFO where the config asks and the
 user may). `stop_processes` stops with SIGINT, then SIGTERM, then SIGKILL (after asking for
 the Python stacks of what still runs: `STACK_DUMP_SIGNAL`).
@@ -10,6 +10,7 @@ the Python stacks of what still runs: `STACK_DUMP_SIGNAL`).
 from __future__ import annotations
 
 import ctypes
+import fcntl
 import math
 import os
 import resource
@@ -158,7 +159,7 @@ def stop_processes(processes: Sequence[ManagedProcess]) -> None:
             p.popen.wait()
 
 
-FASTDDS_PROFILE = """<?xml version="1.0" encoding="UTF-8" ?>
+_PROFILE = """<?xml version="1.0" encoding="UTF-8" ?>
 <profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <transport_descriptors>
     <transport_descriptor>
@@ -172,7 +173,7 @@ FASTDDS_PROFILE = """<?xml version="1.0" encoding="UTF-8" ?>
     </transport_descriptor>
   </transport_descriptors>
   <participant profile_name="teleop_graph" is_default_profile="true">
-    <rtps>
+    <rtps>{participant_id}
       <userTransports>
         <transport_id>teleop_shm</transport_id>
         <transport_id>teleop_udp</transport_id>
@@ -182,11 +183,77 @@ FASTDDS_PROFILE = """<?xml version="1.0" encoding="UTF-8" ?>
   </participant>
 </profiles>
 """
-"""Fast DDS participant profile of the graph: the builtin transports (shared memory, UDP),
-with the shared-memory port health check cut from 1 s to 50 ms. When a process dies with a
-full port (SIGKILL), the writers to it otherwise block for that health check, which stalls a
-1 kHz controller for a second (docs/nodes.md). Not used when the caller chose a profile."""
+LOCALHOST_PARTICIPANT_IDS = 32
+"""Participant ids rmw_fastrtps announces to on localhost under
+ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST (its UDP transport's maxInitialPeersRange): a
+participant with a higher id is heard by nobody it has not heard first."""
+
+
+def fastdds_profile(participant_id: int | None = None) -> str:
+    """Fast DDS participant profile of the graph: the builtin transports (shared memory, UDP),
+    with the shared-memory port health check cut from 1 s to 50 ms. When a process dies with a
+    full port (SIGKILL), the writers to it otherwise block for that health check, which stalls
+    a 1 kHz controller for a second (docs/nodes.md). Not used when the caller chose a profile.
+
+    `participant_id` fixes the participant's id, hence its ports (else Fast DDS takes the
+    lowest free one): a process restarted after a SIGKILL gets an id nobody used, so it does not
+    inherit the dead participant's shared-memory ports (docs/nodes.md, "The harness")."""
+    if participant_id is None:
+        return _PROFILE.format(participant_id="")
+    if not 0 <= participant_id < LOCALHOST_PARTICIPANT_IDS:
+        raise ConfigError(f"participant id {participant_id} is outside the "
+                          f"0..{LOCALHOST_PARTICIPANT_IDS - 1} discovered on localhost")
+    element = f"<participantID>{participant_id}</participantID>"
+    return _PROFILE.format(participant_id=f"\n      {element}")
+
+
 PROFILE_VARIABLE = "FASTRTPS_DEFAULT_PROFILES_FILE"
+SHARED_MEMORY_DIR = Path("/dev/shm")
+"""Where Fast DDS keeps its shared-memory ports on Linux (boost.interprocess)."""
+PORTS_PER_DOMAIN = 250
+"""RTPS port numbers of a domain: 7400 + 250 d and the 249 after it (RTPS 9.6.1.1)."""
+
+
+def clean_dead_ports(domain_id: int, shm_dir: Path = SHARED_MEMORY_DIR) -> list[int]:
+    """Remove the shared-memory ports of `domain_id` that no live process reads; returns
+    their numbers.
+
+    A port is three files: the segment `fastrtps_port<N>`, the lock its reader holds while
+    it lives (`_el`, `_sl`), and the named mutex `sem.fastrtps_port<N>_mutex`. A SIGKILLed
+    process leaves its port behind, and with it, if it died holding them, a locked named
+    mutex and a locked mutex in the segment: the next process of the domain that takes that
+    port number over waits for their 1-2 s timeouts, at its start and at its teardown
+    (docs/nodes.md, "The harness"). As `fastdds shm clean`, limited to one domain, and to be
+    called while none of its processes runs: a port with no reader lock at all is one a
+    writer recreated for a dead reader.
+    """
+    first = 7400 + PORTS_PER_DOMAIN * domain_id
+    removed = []
+    for number in range(first, first + PORTS_PER_DOMAIN):
+        name = f"fastrtps_port{number}"
+        files = [shm_dir / name, shm_dir / f"{name}_el", shm_dir / f"{name}_sl",
+                 shm_dir / f"sem.{name}_mutex"]
+        if not any(f.exists() for f in files) or any(_locked(f) for f in files[1:3]):
+            continue
+        for f in files:
+            f.unlink(missing_ok=True)
+        removed.append(number)
+    return removed
+
+
+def _locked(lock_file: Path) -> bool:
+    """Whether a live process holds `lock_file` (Fast DDS' RobustExclusiveLock: flock)."""
+    try:
+        fd = os.open(lock_file, os.O_RDONLY)
+    except FileNotFoundError:
+        return False
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        return True
+    finally:
+        os.close(fd)
+    return False
 
 
 def graph_environment(domain_id: int, profile: Path | None) -> dict[str, str]:
