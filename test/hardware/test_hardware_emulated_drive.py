@@ -57,9 +57,14 @@ class Rig:
                 assert self.cond.wait_for(lambda b=before: self.motion > b, timeout=2.0)
 
     def enable(self) -> None:
-        for word in (CW_SHUTDOWN, CW_SWITCH_ON, CW_ENABLE_OPERATION):
-            self.node.sdo[0x6040].raw = word
+        _enable(self.node)
         assert self.drive.state is DriveState.OPERATION_ENABLED
+
+
+def _enable(node: canopen.RemoteNode) -> None:
+    """Through the CiA 402 state machine to OPERATION ENABLED, by SDO."""
+    for word in (CW_SHUTDOWN, CW_SWITCH_ON, CW_ENABLE_OPERATION):
+        node.sdo[0x6040].raw = word
 
 
 @pytest.fixture
@@ -339,8 +344,7 @@ def _timed_drives() -> Iterator[tuple[dict[bool, EmulatedDrive], Callable[[float
             nodes.append(node)
             node.sdo[0x6060].raw = 10
             node.nmt.state = "OPERATIONAL"
-            for word in (CW_SHUTDOWN, CW_SWITCH_ON, CW_ENABLE_OPERATION):
-                node.sdo[0x6040].raw = word
+            _enable(node)
             node.sdo[0x6071].raw = 556
         yield drives, lambda t: networks[0].notify(0x80, bytearray(), t), nodes
     finally:
@@ -377,6 +381,7 @@ def test_a_late_sync_finds_the_real_time_plant_moved_on() -> None:
         # One at k = 20, which the next SYNCs gave back, then the two missed (at k = 30, that
         # period given back counted in): as many as the master skipped.
         assert real.caught_up == 2
+        assert real.summary() == "40 SYNCs, 2 periods caught up"  # its exit line
         # After the last SYNC's period: the SYNC's time + T, less the half period it trails by.
         assert _plant_time(real) == pytest.approx(times[-1] + T - 0.5 * T)
         # Under the held force the whole way: ahead of the stepped plant by those periods.

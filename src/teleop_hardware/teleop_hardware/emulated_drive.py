@@ -330,6 +330,10 @@ class EmulatedDrive:
         """Periods integrated for SYNCs that came a period or more late (`real_time`)."""
         return self._caught_up
 
+    def summary(self) -> str:
+        """What the drive did, for its exit line: SYNCs and periods caught up."""
+        return f"{self._syncs} SYNCs, {self._caught_up} periods caught up"
+
     @property
     def nmt_state(self) -> str:
         """NMT state name (canopen's names)."""
@@ -705,8 +709,7 @@ def _run_ros_node(args: argparse.Namespace, bus: BusConfig, argv: Sequence[str])
         def destroy_node(self) -> None:
             """Leave the bus, then go."""
             self.drive.close()
-            print(f"{program}: {self.drive.syncs} SYNCs, {self.drive.caught_up} periods "
-                  f"caught up", flush=True)
+            print(f"{program}: {self.drive.summary()}", flush=True)
             super().destroy_node()  # type: ignore[no-untyped-call]
 
     def build(session: Session) -> list[Component]:
@@ -789,8 +792,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         )
         while not stop.wait(0.2):
             pass
-    print(f"teleop_emulated_drive: {drive.syncs} SYNCs, {drive.caught_up} periods caught up",
-          flush=True)
+    print(f"teleop_emulated_drive: {drive.summary()}", flush=True)
     return 0
 
 
