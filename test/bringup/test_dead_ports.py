@@ -28,6 +28,7 @@ def _hold(lock_file: Path, how: int) -> int:
 
 
 def test_only_ports_without_a_live_reader_of_the_domain_go(tmp_path: Path) -> None:
+    """A port is alive while its reader holds its lock file (flock, as Fast DDS does)."""
     read_exclusive = _port(tmp_path, FIRST + 11, "_el")  # a participant's unicast port, alive
     read_shared = _port(tmp_path, FIRST + 1, "_sl")  # a multicast port, alive
     dead = _port(tmp_path, FIRST + 13, "_el")  # its reader was SIGKILLed: lock released
@@ -41,8 +42,13 @@ def test_only_ports_without_a_live_reader_of_the_domain_go(tmp_path: Path) -> No
     finally:
         for fd in held:
             os.close(fd)
-    assert removed == [FIRST + 13, FIRST + 15, FIRST + 17]
-    assert all(f.exists() for f in read_exclusive + read_shared + other_domain)
-    assert not any(f.exists() for f in [*dead, *recreated, orphan_mutex])
+    # The domain is in use: a live writer may still write to the port it recreated.
+    assert removed == [FIRST + 13]
+    assert all(f.exists() for f in read_exclusive + read_shared + other_domain + recreated)
+    assert orphan_mutex.exists()
+    assert not any(f.exists() for f in dead)
     assert not (tmp_path / f"fastrtps_port{FIRST + 15}_el").exists()  # no lock file made up
-    assert clean_dead_ports(DOMAIN, tmp_path) == [FIRST + 1, FIRST + 11]  # their readers gone
+    # Their readers gone, nobody runs on the domain: every port of it goes, no other.
+    assert clean_dead_ports(DOMAIN, tmp_path) == [FIRST + 1, FIRST + 11, FIRST + 15, FIRST + 17]
+    assert not any(f.exists() for f in [*read_exclusive, *read_shared, *recreated, orphan_mutex])
+    assert all(f.exists() for f in other_domain)

@@ -223,17 +223,25 @@ def clean_dead_ports(domain_id: int, shm_dir: Path = SHARED_MEMORY_DIR) -> list[
     process leaves its port behind, and with it, if it died holding them, a locked named
     mutex and a locked mutex in the segment: the next process of the domain that takes that
     port number over waits for their 1-2 s timeouts, at its start and at its teardown
-    (docs/nodes.md, "The harness"). As `fastdds shm clean`, limited to one domain, and to be
-    called while none of its processes runs: a port with no reader lock at all is one a
-    writer recreated for a dead reader.
+    (docs/nodes.md, "The harness"). Removed, as `fastdds shm clean` does (for one domain
+    here): a port whose reader lock is released. While no process of the domain runs (no
+    reader lock held), also a port with no reader lock at all: one a writer recreated for a
+    dead reader (with the domain in use, a live writer may still write there, and a new
+    reader of that number joins it, so it stays).
     """
     first = 7400 + PORTS_PER_DOMAIN * domain_id
-    removed = []
+    ports = []
     for number in range(first, first + PORTS_PER_DOMAIN):
         name = f"fastrtps_port{number}"
         files = [shm_dir / name, shm_dir / f"{name}_el", shm_dir / f"{name}_sl",
                  shm_dir / f"sem.{name}_mutex"]
-        if not any(f.exists() for f in files) or any(_locked(f) for f in files[1:3]):
+        if any(f.exists() for f in files):
+            ports.append((number, files))
+    live = {number for number, files in ports if any(_locked(f) for f in files[1:3])}
+    in_use = bool(live)
+    removed = []
+    for number, files in ports:
+        if number in live or (in_use and not any(f.exists() for f in files[1:3])):
             continue
         for f in files:
             f.unlink(missing_ok=True)
