@@ -100,8 +100,11 @@ def test_kill_and_restart(tmp_path: Path, ros_domain: int) -> None:
     # The slave controller and the channel in processes of their own: each dies while the
     # rest lives on (the other nodes stay composed: one process per node does not fit two
     # cores, docs/nodes.md).
+    # Both on UDP only: a process SIGKILLed inside a shared-memory port's critical section can
+    # leave a live peer blocked in `publish` to that port (docs/nodes.md, "The harness").
     config = load_config("default").with_apart("/slave/controller").with_apart("/channel")
-    graph = Graph(config, domain_id=ros_domain, overrides=overrides, run_dir=tmp_path / "logs")
+    graph = Graph(config, domain_id=ros_domain, overrides=overrides, run_dir=tmp_path / "logs",
+                  udp_only=("channel", "slave_controller"))
     with graph as g:
         g.wait_connected(30.0)
         obs = observe(g, [topics.MASTER_DEVICE_COMMAND, topics.SLAVE_STATE,

@@ -19,7 +19,7 @@ from teleop_bringup.graph import (
     load_config,
     watch,
 )
-from teleop_bringup.processes import PROFILE_VARIABLE, fastdds_profile
+from teleop_bringup.processes import PROFILE_VARIABLE, fastdds_profile, fastdds_udp_profile
 from teleop_core.bag import bag_info
 from teleop_core.errors import ConfigError, TeleopError
 
@@ -232,15 +232,36 @@ def test_a_restarted_process_is_a_participant_of_its_own(
     config = load_config("default")
     graph = Graph(config, domain_id=ros_domain, run_dir=tmp_path)
     assert _participant_id(Path(graph.env[PROFILE_VARIABLE])) is None  # Fast DDS chooses
-    spawned: list[Path] = []
-    monkeypatch.setattr(graph, "_spawn", lambda spec, env: spawned.append(
-        Path(env[PROFILE_VARIABLE])))
+    spawned: list[int | None] = []
+    monkeypatch.setattr(graph, "_spawn", lambda spec, participant_id: spawned.append(
+        participant_id))
     name = config.processes[0].name
     graph.processes[name] = object()  # type: ignore[assignment]  # "started" once
     for _ in RESTART_PARTICIPANT_IDS:
         graph.restart(name)
-    assert [_participant_id(p) for p in spawned] == list(range(31, 15, -1))
+    assert spawned == list(range(31, 15, -1))
     with pytest.raises(TeleopError, match="every participant id kept for restarts is taken"):
         graph.restart(name)
     with pytest.raises(ConfigError, match=r"outside the 0\.\.31"):
         fastdds_profile(32)
+
+
+def test_profiles_of_a_participant_on_shared_memory_and_on_udp_only() -> None:
+    """The graph's profile keeps shared memory; the UDP-only one (for a process the caller
+    kills) has one loopback UDP transport, announces to the localhost ids, and fixes the id
+    when asked."""
+    ns = {"f": "http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles"}
+    shm = ElementTree.fromstring(fastdds_profile(30))
+    assert [t.text for t in shm.iterfind(".//f:transport_descriptor/f:type", ns)] == \
+        ["SHM", "UDPv4"]
+    assert shm.findtext(".//f:participantID", namespaces=ns) == "30"
+    udp = ElementTree.fromstring(fastdds_udp_profile())
+    assert [t.text for t in udp.iterfind(".//f:transport_descriptor/f:type", ns)] == ["UDPv4"]
+    assert udp.findtext(".//f:interfaceWhiteList/f:address", namespaces=ns) == "127.0.0.1"
+    assert udp.findtext(".//f:maxInitialPeersRange", namespaces=ns) == "32"
+    assert udp.findtext(".//f:initialPeersList//f:address", namespaces=ns) == "127.0.0.1"
+    assert udp.find(".//f:participantID", ns) is None
+    assert ElementTree.fromstring(fastdds_udp_profile(31)).findtext(
+        ".//f:participantID", namespaces=ns) == "31"
+    with pytest.raises(ConfigError, match="unknown processes nope"):
+        Graph(load_config("default"), udp_only=["nope"])

@@ -21,7 +21,7 @@ import signal
 import tempfile
 import threading
 import time
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Collection, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import TracebackType
@@ -62,12 +62,14 @@ from teleop_bringup.processes import (
     LOCALHOST_PARTICIPANT_IDS,
     PROFILE_VARIABLE,
     SIGINT_TIMEOUT_S,
+    UDP_DISCOVERY_RANGE,
     ManagedProcess,
     NodeFailedError,
     clean_dead_ports,
     default_domain_id,
     executable_path,
     fastdds_profile,
+    fastdds_udp_profile,
     graph_environment,
     realtime_permitted,
     stop_processes,
@@ -133,6 +135,7 @@ class Graph:
         stop: threading.Event | None = None,
         layout: Layout = "composed",
         recorder: RecorderKind = "composed",
+        udp_only: Collection[str] = (),
     ) -> None:
         self.config = config
         self.stop_requested = stop
@@ -166,6 +169,13 @@ class Graph:
             profile.write_text(fastdds_profile(), encoding="utf-8")
         self.env = graph_environment(self.domain_id, profile)
         self._restart_ids = iter(RESTART_PARTICIPANT_IDS)
+        names = {p.name for p in config.processes}
+        if not set(udp_only) <= names:
+            raise ConfigError(f"udp_only names unknown processes "
+                              f"{', '.join(sorted(set(udp_only) - names))}; processes: "
+                              f"{', '.join(sorted(names))}")
+        self.udp_only = frozenset(udp_only)
+        """Processes on UDP over loopback only (`fastdds_udp_profile`): those a caller kills."""
         self.processes: dict[str, ManagedProcess] = {}
         wanted = config.realtime if realtime is None else realtime
         top = max((p.priority for p in config.processes), default=0)
@@ -236,8 +246,19 @@ class Graph:
         assert self.record is not None
         return self.run_dir / "recording" / spec.name
 
-    def _spawn(self, spec: ProcessSpec, env: Mapping[str, str] | None = None) -> ManagedProcess:
-        env = dict(self.env if env is None else env)
+    def _spawn(self, spec: ProcessSpec, participant_id: int | None = None) -> ManagedProcess:
+        env = dict(self.env)
+        if PROFILE_VARIABLE not in os.environ and (spec.name in self.udp_only
+                                                   or participant_id is not None):
+            udp = spec.name in self.udp_only
+            profile = self.run_dir / (f"fastdds.{spec.name}.{'udp' if udp else 'shm'}."
+                                      f"{'auto' if participant_id is None else participant_id}"
+                                      ".xml")
+            profile.write_text((fastdds_udp_profile if udp else fastdds_profile)(participant_id),
+                               encoding="utf-8")
+            env[PROFILE_VARIABLE] = str(profile)
+            if udp:
+                env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = UDP_DISCOVERY_RANGE
         if self.record is not None and self.recorder == "composed":
             part = self._part(spec)
             if part.exists():  # a restarted process: keep what its first run recorded
@@ -287,17 +308,14 @@ class Graph:
         process that takes them over can end up on other segments than its peers
         (docs/nodes.md, "The harness"). With the caller's own profile, Fast DDS chooses."""
         self._process(name)
-        env = self.env
+        participant_id = None
         if PROFILE_VARIABLE not in os.environ:
             participant_id = next(self._restart_ids, None)
             if participant_id is None:
                 raise TeleopError(f"cannot restart {name}: the graph restarted processes "
                                   f"{len(RESTART_PARTICIPANT_IDS)} times, every participant "
                                   "id kept for restarts is taken")
-            profile = self.run_dir / f"fastdds.{participant_id}.xml"
-            profile.write_text(fastdds_profile(participant_id), encoding="utf-8")
-            env = {**env, PROFILE_VARIABLE: str(profile)}
-        self._spawn(self.config.process(name), env)
+        self._spawn(self.config.process(name), participant_id)
 
     def _process(self, name: str) -> ManagedProcess:
         proc = self.processes.get(name)

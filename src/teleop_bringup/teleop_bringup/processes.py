@@ -198,13 +198,58 @@ def fastdds_profile(participant_id: int | None = None) -> str:
     `participant_id` fixes the participant's id, hence its ports (else Fast DDS takes the
     lowest free one): a process restarted after a SIGKILL gets an id nobody used, so it does not
     inherit the dead participant's shared-memory ports (docs/nodes.md, "The harness")."""
-    if participant_id is None:
-        return _PROFILE.format(participant_id="")
+    element = "" if participant_id is None else _participant_element(participant_id)
+    return _PROFILE.format(participant_id=element)
+
+
+def _participant_element(participant_id: int) -> str:
     if not 0 <= participant_id < LOCALHOST_PARTICIPANT_IDS:
         raise ConfigError(f"participant id {participant_id} is outside the "
                           f"0..{LOCALHOST_PARTICIPANT_IDS - 1} discovered on localhost")
-    element = f"<participantID>{participant_id}</participantID>"
-    return _PROFILE.format(participant_id=f"\n      {element}")
+    return f"\n      <participantID>{participant_id}</participantID>"
+
+
+_UDP_PROFILE = """<?xml version="1.0" encoding="UTF-8" ?>
+<profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
+  <transport_descriptors>
+    <transport_descriptor>
+      <transport_id>teleop_udp_loopback</transport_id>
+      <type>UDPv4</type>
+      <interfaceWhiteList><address>127.0.0.1</address></interfaceWhiteList>
+      <maxInitialPeersRange>{peers}</maxInitialPeersRange>
+    </transport_descriptor>
+  </transport_descriptors>
+  <participant profile_name="teleop_graph_udp" is_default_profile="true">
+    <rtps>{participant_id}
+      <userTransports>
+        <transport_id>teleop_udp_loopback</transport_id>
+      </userTransports>
+      <useBuiltinTransports>false</useBuiltinTransports>
+      <builtin>
+        <initialPeersList>
+          <locator><udpv4><address>127.0.0.1</address></udpv4></locator>
+        </initialPeersList>
+        <metatrafficUnicastLocatorList>
+          <locator><udpv4><address>127.0.0.1</address></udpv4></locator>
+        </metatrafficUnicastLocatorList>
+      </builtin>
+    </rtps>
+  </participant>
+</profiles>
+"""
+UDP_DISCOVERY_RANGE = "SYSTEM_DEFAULT"
+"""ROS_AUTOMATIC_DISCOVERY_RANGE of a UDP-only process: under LOCALHOST rmw_fastrtps adds its
+own shared-memory transport to any profile's; the UDP profile keeps discovery and data on
+127.0.0.1 itself (loopback only, unicast announcements to the localhost ids)."""
+
+
+def fastdds_udp_profile(participant_id: int | None = None) -> str:
+    """`fastdds_profile` for a process on UDP over loopback only, no shared memory: one the
+    caller will SIGKILL. A process killed inside a shared-memory port's critical section
+    leaves that port's lock held, and a live peer that writes there can stay blocked in
+    `publish` (docs/nodes.md, "The harness"); on UDP a process holds nothing of anyone's."""
+    element = "" if participant_id is None else _participant_element(participant_id)
+    return _UDP_PROFILE.format(peers=LOCALHOST_PARTICIPANT_IDS, participant_id=element)
 
 
 PROFILE_VARIABLE = "FASTRTPS_DEFAULT_PROFILES_FILE"
